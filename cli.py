@@ -1,0 +1,95 @@
+"""`pih`: command-line shell over the library (argument parsing and printing only)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+app = typer.Typer(help="Force-guided peg-in-hole insertion after Jha et al. (2022): simulate "
+                       "GAC probes, learn from demonstration, train GP policies, evaluate.",
+                  no_args_is_help=True, add_completion=False)
+
+ConfigOption = Annotated[Path | None, typer.Option(
+    "--config", "-c", help="YAML config (default: the paper's parameters, configs/paper.yaml).",
+    exists=True, dir_okay=False)]
+SetOption = Annotated[list[str] | None, typer.Option(
+    "--set", help="Override one config key, KEY=VALUE (YAML value), e.g. --set gamma=0.4. "
+                  "Repeatable.")]
+
+
+def _overrides(pairs: list[str] | None) -> dict[str, Any]:
+    import yaml
+
+    out: dict[str, Any] = {}
+    for pair in pairs or []:
+        if "=" not in pair:
+            raise typer.BadParameter(f"--set expects KEY=VALUE, got {pair!r}")
+        key, value = pair.split("=", 1)
+        out[key.strip().replace(".", "__")] = yaml.safe_load(value)
+    return out
+
+
+def _config(config: Path | None, sets: list[str] | None) -> Any:
+    from peg_env.config import ConfigError, build_config
+
+    try:
+        return build_config(config, **_overrides(sets))
+    except ConfigError as exc:
+        raise typer.BadParameter(str(exc)) from exc
+
+
+@app.command("config")
+def show_config(config: ConfigOption = None, set_: SetOption = None) -> None:
+    """Print the resolved configuration as YAML, with the unit of every key."""
+    from peg_env.config import to_commented_yaml
+
+    resolved = _config(config, set_)
+    typer.echo(to_commented_yaml(resolved), nl=False)
+    typer.echo(f"# config hash: {resolved.config_hash()}")
+
+
+@app.command()
+def probe(
+    dx: Annotated[float, typer.Option(help="Offset of the peg from the hole along x [m].")] = 0.004,
+    dy: Annotated[float, typer.Option(help="Offset of the peg from the hole along y [m].")] = 0.0,
+    plot: Annotated[Path | None, typer.Option(
+        help="Write the GAC-vs-stiffness-follower wrench plot (PNG) here.")] = None,
+    duration: Annotated[float, typer.Option(
+        help="Simulated duration of each traced probe for the plot [s].")] = 2.0,
+    config: ConfigOption = None,
+    set_: SetOption = None,
+) -> None:
+    """Run one GAC probe at offset (dx, dy) and print the quasi-static wrench.
+
+    With --plot, also trace the GAC and the plain stiffness follower under the same reference
+    for --duration seconds (the paper's GAC convergence figure, with its contrast).
+    """
+    from peg_env.diagnostics import controller_traces, run_probe
+    from peg_env.env import WRENCH_LABELS, PegInHoleEnv
+
+    resolved = _config(config, set_)
+    env = PegInHoleEnv(resolved)
+    result = run_probe(env, (dx, dy))
+    units = ["N"] * 3 + ["N·m"] * 3
+    for name, value, unit in zip(WRENCH_LABELS, result.wrench, units, strict=True):
+        typer.echo(f"{name:>3} = {value:+.5f} {unit}")
+    typer.echo(f"converged={result.converged} inserted={result.inserted} "
+               f"duration={result.duration_s:.3f} s peak_force={result.peak_force_n:.3f} N")
+    gac = resolved.gac
+    expected = gac.approach_speed_m_per_s * (1 - gac.gamma) / gac.accommodation_gain_m_per_n_s
+    typer.echo(f"GAC closed form v(1-γ)/K_a = {expected:.4f} N")
+    if plot is not None:
+        from learners.figures import plot_controller_traces
+
+        traces = controller_traces(env, (dx, dy), duration)
+        title = (f"Probe at offset ({dx * 1e3:.1f}, {dy * 1e3:.1f}) mm: reference descends at "
+                 f"{gac.approach_speed_m_per_s * 1e3:.0f} mm/s, γ={gac.gamma}, "
+                 f"K_a={gac.accommodation_gain_m_per_n_s:g} m/(N·s)")
+        typer.echo(f"wrote {plot_controller_traces(traces, expected, title, plot)}")
+    env.close()
+
+
+if __name__ == "__main__":
+    app()

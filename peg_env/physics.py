@@ -1,0 +1,122 @@
+"""The MuJoCo side of the simulation: model, stepping in blocks, raw readings, instability.
+
+Everything that touches `mujoco` lives here (plus rendering in the env), so the task logic in
+`probe.py` and `env.py` reads as control code. One `tick()` is one 280 Hz control period of
+`substeps` physics steps, stepped in C with `nstep` (no Python in the inner loop).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from .config import PegInHoleConfig
+from .scene import FT_SITE, HOLE_BODY, JOINTS, PEG_BODY, PEG_GEOM, build_mjcf
+
+# Warnings that mean the integration went wrong, not just that a buffer was large.
+_INSTABILITY_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_CONTACTFULL,
+    mujoco.mjtWarning.mjWARN_CNSTRFULL,
+)
+
+
+class SimulationUnstable(RuntimeError):
+    """MuJoCo raised an instability warning or produced a non-finite state."""
+
+
+class PegPhysics:
+    """Compiled scene plus the few state accessors the probe needs (SI units, world frame)."""
+
+    def __init__(self, config: PegInHoleConfig) -> None:
+        self.config = config
+        self.model = mujoco.MjModel.from_xml_string(build_mjcf(config))
+        self.data = mujoco.MjData(self.model)
+        self.substeps = config.wrist.substeps
+        self.peg_length_m = config.geometry.peg_length_m
+        m = self.model
+        self._qpos_adr = np.array([m.jnt_qposadr[mujoco.mj_name2id(
+            m, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in JOINTS])
+        self._qvel_adr = np.array([m.jnt_dofadr[mujoco.mj_name2id(
+            m, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in JOINTS])
+        self._mocap = m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, HOLE_BODY)]
+        self._peg_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, PEG_BODY)
+        self._peg_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, PEG_GEOM)
+        self._site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, FT_SITE)
+        force_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, "ft_force")
+        torque_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, "ft_torque")
+        self._force_adr = m.sensor_adr[force_id]
+        self._torque_adr = m.sensor_adr[torque_id]
+        self._raw = np.zeros(6)
+
+    @property
+    def time_s(self) -> float:
+        return float(self.data.time)
+
+    def reset(self, hole_xy: NDArray[np.float64], flange_pose: NDArray[np.float64]) -> None:
+        """Put the hole at `hole_xy` (top surface at z = 0) and the wrist at rest at
+        `flange_pose` = (x, y, z, rx, ry, rz) with the command equal to it."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.mocap_pos[self._mocap] = [hole_xy[0], hole_xy[1], 0.0]
+        self.data.qpos[self._qpos_adr] = flange_pose
+        self.data.ctrl[:] = flange_pose
+        mujoco.mj_forward(self.model, self.data)
+
+    def command(self, flange_pose: NDArray[np.float64]) -> None:
+        """Set the stiffness controller's commanded pose x_c (m, rad)."""
+        self.data.ctrl[:] = flange_pose
+
+    def tick(self) -> None:
+        """Advance one control period; raise `SimulationUnstable` on any instability sign."""
+        before = [self.data.warning[w].number for w in _INSTABILITY_WARNINGS]
+        mujoco.mj_step(self.model, self.data, nstep=self.substeps)
+        after = [self.data.warning[w].number for w in _INSTABILITY_WARNINGS]
+        if after != before:
+            names = [w.name for w, b, a in zip(_INSTABILITY_WARNINGS, before, after, strict=True)
+                     if a != b]
+            raise SimulationUnstable(f"MuJoCo warned {', '.join(names)} at t={self.data.time:.4f}s")
+        if not np.isfinite(self.data.qacc).all():
+            raise SimulationUnstable(f"non-finite acceleration at t={self.data.time:.4f}s")
+
+    def raw_wrench(self) -> NDArray[np.float64]:
+        """Force (N) and torque (N·m) the flange exerts on the peg, in the sensor frame."""
+        sd = self.data.sensordata
+        self._raw[:3] = sd[self._force_adr:self._force_adr + 3]
+        self._raw[3:] = sd[self._torque_adr:self._torque_adr + 3]
+        return self._raw.copy()
+
+    def flange_pose(self) -> NDArray[np.float64]:
+        """Measured wrist pose x (m, rad): the joint positions of the Cartesian chain."""
+        return self.data.qpos[self._qpos_adr].copy()
+
+    def flange_speed(self) -> float:
+        """Translational speed of the wrist (m/s)."""
+        return float(np.linalg.norm(self.data.qvel[self._qvel_adr[:3]]))
+
+    def peg_tip_z(self) -> float:
+        """Height of the peg's bottom face centre above the hole's top surface (m)."""
+        return float(self.data.site_xpos[self._site][2] - self.peg_length_m)
+
+    def hole_xy(self) -> NDArray[np.float64]:
+        return self.data.mocap_pos[self._mocap][:2].copy()
+
+    def peg_contacts(self) -> int:
+        """Number of active contacts involving the peg."""
+        d = self.data
+        geom1 = d.contact.geom1[:d.ncon]
+        geom2 = d.contact.geom2[:d.ncon]
+        return int(np.count_nonzero((geom1 == self._peg_geom) | (geom2 == self._peg_geom)))
+
+    def max_penetration_m(self) -> float:
+        """Deepest interpenetration among the peg's active contacts (m, >= 0)."""
+        d = self.data
+        if d.ncon == 0:
+            return 0.0
+        mask = (d.contact.geom1[:d.ncon] == self._peg_geom) | (
+            d.contact.geom2[:d.ncon] == self._peg_geom)
+        if not mask.any():
+            return 0.0
+        return float(max(0.0, -d.contact.dist[:d.ncon][mask].min()))

@@ -1,0 +1,168 @@
+"""One quasi-static contact probe and the repositioning moves between probes.
+
+A probe descends along the insertion axis (-z) with constant reference velocity under the GAC
+(paper Eq. 1) until the tared wrench is quasi-steady, the peg is inserted, or a time cap is hit.
+Quasi-steady means: in contact (|Fz| above a threshold) and, over the last
+`convergence_window_s`, every force component stayed within `force_tolerance_n` and every moment
+within `torque_tolerance_nm` (max minus min). Because the GAC approaches its fixed point
+exponentially with time constant f/(v K_z), a window spread below tolerance bounds the remaining
+error to roughly tolerance × time constant / window.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .config import PegInHoleConfig
+from .controllers import GeneralizedAccommodationController, StiffnessFollower
+from .physics import PegPhysics
+from .sensor import WrenchSensor
+
+
+@dataclass
+class ProbeResult:
+    """Outcome of one probe; `wrench` is the tared reading at its end (N, N·m)."""
+
+    wrench: NDArray[np.float64]
+    converged: bool
+    inserted: bool
+    peak_force_n: float
+    duration_s: float
+    trace: dict[str, NDArray[np.float64]] | None = field(default=None, repr=False)
+
+
+class ConvergenceMonitor:
+    """Sliding-window spread test of the wrench (pure numpy, no allocation per sample)."""
+
+    def __init__(self, window_samples: int, force_tol_n: float, torque_tol_nm: float,
+                 min_contact_force_n: float) -> None:
+        self.buffer = np.zeros((window_samples, 6))
+        self.tolerance = np.array([force_tol_n] * 3 + [torque_tol_nm] * 3)
+        self.min_contact_force_n = min_contact_force_n
+        self.count = 0
+
+    def reset(self) -> None:
+        self.count = 0
+
+    def update(self, wrench: NDArray[np.float64]) -> bool:
+        """Add one sample; True once the last full window is within tolerance and in contact."""
+        n = self.buffer.shape[0]
+        self.buffer[self.count % n] = wrench
+        self.count += 1
+        if self.count < n or abs(wrench[2]) < self.min_contact_force_n:
+            return False
+        spread = self.buffer.max(axis=0) - self.buffer.min(axis=0)
+        return bool(np.all(spread <= self.tolerance))
+
+
+class Prober:
+    """Runs probes and moves on a `PegPhysics`, reading the wrench through a `WrenchSensor`."""
+
+    def __init__(self, config: PegInHoleConfig, physics: PegPhysics, sensor: WrenchSensor) -> None:
+        self.config = config
+        self.physics = physics
+        self.sensor = sensor
+        self.dt = config.wrist.control_dt_s
+        gac = config.gac
+        gain = gac.accommodation_gain_m_per_n_s
+        self.gac_gain = np.array([gain, gain, gain] if gac.all_axes else [0.0, 0.0, gain])
+        p = config.probe
+        window = max(5, round(p.convergence_window_s / self.dt))
+        self.monitor = ConvergenceMonitor(window, p.force_tolerance_n, p.torque_tolerance_nm,
+                                          p.min_contact_force_n)
+        self.insertion_z = -config.episode.insertion_depth_m
+        self.commanded = np.zeros(6)
+
+    def read(self, rng: np.random.Generator) -> NDArray[np.float64]:
+        return self.sensor.read(self.physics.raw_wrench(), rng)
+
+    def inserted(self) -> bool:
+        return self.physics.peg_tip_z() <= self.insertion_z
+
+    def move_to(self, target: NDArray[np.float64], rng: np.random.Generator) -> float:
+        """Ramp the commanded pose linearly to `target` at the move speed, then dwell.
+
+        Returns the peak contact force seen (N), so a move that scrapes the hole is not hidden.
+        """
+        p = self.config.probe
+        start = self.commanded.copy()
+        distance = float(np.linalg.norm(target[:3] - start[:3]))
+        ticks = max(1, int(np.ceil(distance / (p.move_speed_m_per_s * self.dt))))
+        ticks += round(p.settle_time_s / self.dt)
+        peak = 0.0
+        for k in range(1, ticks + 1):
+            self.commanded = start + (target - start) * min(1.0, k * p.move_speed_m_per_s
+                                                            * self.dt / max(distance, 1e-12))
+            self.physics.command(self.commanded)
+            self.physics.tick()
+            peak = max(peak, float(np.linalg.norm(self.read(rng)[:3])))
+        self.commanded = target.copy()
+        return peak
+
+    def probe(self, rng: np.random.Generator, controller: str = "gac",
+              duration_s: float | None = None, record: bool = False) -> ProbeResult:
+        """Descend under the GAC (or the plain stiffness follower, for comparison).
+
+        With `duration_s` the probe runs exactly that long (no early stop on convergence),
+        which the convergence plots and the follower contrast need.
+        """
+        cfg = self.config
+        step = np.array([0.0, 0.0, -cfg.gac.approach_speed_m_per_s * self.dt])
+        law: GeneralizedAccommodationController | StiffnessFollower
+        if controller == "gac":
+            law = GeneralizedAccommodationController(cfg.gac.gamma, self.gac_gain, self.dt)
+        elif controller == "stiffness":
+            law = StiffnessFollower()
+        else:
+            raise ValueError(f"controller must be 'gac' or 'stiffness', got {controller!r}")
+        law.reset(self.commanded[:3])
+        self.monitor.reset()
+        limit_s = cfg.probe.timeout_s if duration_s is None else duration_s
+        ticks = max(1, round(limit_s / self.dt))
+        t0 = self.physics.time_s
+        trace = _Trace(ticks) if record else None
+        wrench = self.read(rng)
+        peak = float(np.linalg.norm(wrench[:3]))
+        converged = inserted = False
+        for _ in range(ticks):
+            self.commanded[:3] = law.update(step, wrench[:3])
+            self.physics.command(self.commanded)
+            self.physics.tick()
+            wrench = self.read(rng)
+            peak = max(peak, float(np.linalg.norm(wrench[:3])))
+            if trace is not None:
+                trace.add(self.physics.time_s - t0, wrench, self.commanded[2],
+                          self.physics.peg_tip_z())
+            converged = self.monitor.update(wrench)
+            inserted = self.inserted()
+            if duration_s is None and (converged or inserted):
+                break
+        return ProbeResult(wrench=wrench, converged=converged, inserted=inserted,
+                           peak_force_n=peak, duration_s=self.physics.time_s - t0,
+                           trace=trace.arrays() if trace is not None else None)
+
+
+class _Trace:
+    """Preallocated per-tick record of a probe."""
+
+    def __init__(self, capacity: int) -> None:
+        self.time = np.zeros(capacity)
+        self.wrench = np.zeros((capacity, 6))
+        self.commanded_z = np.zeros(capacity)
+        self.tip_z = np.zeros(capacity)
+        self.n = 0
+
+    def add(self, t: float, wrench: NDArray[np.float64], commanded_z: float,
+            tip_z: float) -> None:
+        i = self.n
+        self.time[i], self.wrench[i] = t, wrench
+        self.commanded_z[i], self.tip_z[i] = commanded_z, tip_z
+        self.n += 1
+
+    def arrays(self) -> dict[str, NDArray[np.float64]]:
+        n = self.n
+        return {"time_s": self.time[:n], "wrench": self.wrench[:n],
+                "commanded_z_m": self.commanded_z[:n], "tip_z_m": self.tip_z[:n]}

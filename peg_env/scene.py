@@ -1,0 +1,136 @@
+"""MJCF generation for the peg-in-hole scene from the configuration (never a hand-edited XML).
+
+MuJoCo collides convex shapes only, so the bore is assembled from `ring_segments` convex wedge
+meshes whose inner faces form a regular polygon with apothem = hole radius (the polygon's corners
+lie r (1/cos(π/N) - 1) further out: 24 µm for r = 11 mm, N = 48). A box closes the bottom. The
+hole is a mocap body, so reset can move it without recompiling. The wrist is a Cartesian 6-DoF
+chain (three slides, three hinges) driven by position actuators whose gains are the stiffness
+controller's K_s and critical damping; the peg hangs below the F/T sensor site.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .config import PegInHoleConfig
+
+FT_SITE = "ft_sensor"
+PEG_BODY = "peg"
+HOLE_BODY = "hole"
+PEG_GEOM = "peg"
+JOINTS = ("slide_x", "slide_y", "slide_z", "hinge_x", "hinge_y", "hinge_z")
+
+
+def polygon_radius_error_m(radius_m: float, segments: int) -> float:
+    """How far the polygon's corners lie outside its inscribed circle."""
+    return radius_m * (1.0 / math.cos(math.pi / segments) - 1.0)
+
+
+def wedge_vertices(config: PegInHoleConfig, index: int) -> np.ndarray:
+    """Vertices of one convex wall segment, in the hole frame (top surface at z = 0)."""
+    g = config.geometry
+    n = g.ring_segments
+    half = math.pi / n
+    centre = 2.0 * math.pi * index / n
+    inner = g.hole_radius_m / math.cos(half)  # corner radius of the inner polygon
+    outer = g.surface_outer_radius_m / math.cos(half)
+    bevel = (g.hole_radius_m + g.chamfer_m) / math.cos(half)
+    verts = []
+    for angle in (centre - half, centre + half):
+        c, s = math.cos(angle), math.sin(angle)
+        rings = [(outer, 0.0), (outer, -g.hole_depth_m), (inner, -g.hole_depth_m)]
+        if g.chamfer_m > 0:
+            rings += [(inner, -g.chamfer_m), (bevel, 0.0)]
+        else:
+            rings += [(inner, 0.0)]
+        verts += [(r * c, r * s, z) for r, z in rings]
+    return np.array(verts)
+
+
+def build_mjcf(config: PegInHoleConfig) -> str:
+    """The whole scene as an MJCF string."""
+    g, w, ct = config.geometry, config.wrist, config.contact
+    kx, ky, kz = w.stiffness_n_per_m
+    peg_inertia = _peg_inertia_about_top(g.peg_mass_kg, g.peg_radius_m, g.peg_length_m)
+    flange_inertia = 1e-4  # kg·m², a small disc; the arm's rotational inertia is the armature
+    moving_mass = w.flange_mass_kg + g.peg_mass_kg
+    rot_inertia = peg_inertia + flange_inertia + w.rotational_armature_kg_m2
+
+    def damping(k: float, m: float) -> float:
+        return 2.0 * w.damping_ratio * math.sqrt(k * m)
+
+    kr = w.rotational_stiffness_nm_per_rad
+    gains = [(kx, damping(kx, moving_mass)), (ky, damping(ky, moving_mass)),
+             (kz, damping(kz, moving_mass))] + [(kr, damping(kr, rot_inertia))] * 3
+
+    meshes = []
+    wall_geoms = []
+    for i in range(g.ring_segments):
+        verts = " ".join(f"{v:.9g}" for v in wedge_vertices(config, i).ravel())
+        meshes.append(f'<mesh name="wall{i}" vertex="{verts}"/>')
+        wall_geoms.append(f'<geom name="wall{i}" type="mesh" mesh="wall{i}" class="hole"/>')
+    floor_half = g.surface_outer_radius_m
+    friction = f"{g.friction:.6g} 0.005 0.0001"
+    solref = f"{ct.solref_timeconst_s:.6g} {ct.solref_dampratio:.6g}"
+    solimp = " ".join(f"{v:.6g}" for v in ct.solimp)
+    joints = []
+    for name in JOINTS:
+        kind = "slide" if name.startswith("slide") else "hinge"
+        axis = {"x": "1 0 0", "y": "0 1 0", "z": "0 0 1"}[name[-1]]
+        armature = 0.0 if kind == "slide" else w.rotational_armature_kg_m2
+        joints.append(f'<joint name="{name}" type="{kind}" axis="{axis}" '
+                      f'armature="{armature:.6g}"/>')
+    actuators = [f'<position name="{name}" joint="{name}" kp="{kp:.9g}" kv="{kv:.9g}"/>'
+                 for name, (kp, kv) in zip(JOINTS, gains, strict=True)]
+    cam_dist = 6 * g.surface_outer_radius_m
+    return f"""
+<mujoco model="peg_in_hole">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="{w.timestep_s:.9g}" integrator="implicitfast" cone="elliptic"
+          impratio="{ct.impratio:.6g}" gravity="0 0 -9.81"/>
+  <visual><global offwidth="640" offheight="480"/></visual>
+  <statistic center="0 0 0.02" extent="{cam_dist:.4g}"/>
+  <asset>
+    {' '.join(meshes)}
+  </asset>
+  <default>
+    <geom solref="{solref}" solimp="{solimp}" friction="{friction}" condim="3"
+          margin="{ct.margin_m:.6g}"/>
+    <default class="hole"><geom rgba="0.55 0.6 0.65 1"/></default>
+  </default>
+  <worldbody>
+    <light pos="0 0 0.5" dir="0 0 -1" directional="true"/>
+    <body name="{HOLE_BODY}" mocap="true" pos="0 0 0">
+      {' '.join(wall_geoms)}
+      <geom name="hole_floor" type="box" class="hole"
+            size="{floor_half:.6g} {floor_half:.6g} 0.005"
+            pos="0 0 {-g.hole_depth_m - 0.005:.9g}"/>
+    </body>
+    <body name="flange" pos="0 0 0" gravcomp="1">
+      {' '.join(joints)}
+      <inertial pos="0 0 0.01" mass="{w.flange_mass_kg:.6g}"
+                diaginertia="{flange_inertia:.3g} {flange_inertia:.3g} {flange_inertia:.3g}"/>
+      <body name="{PEG_BODY}" pos="0 0 0" gravcomp="1">
+        <site name="{FT_SITE}" pos="0 0 0" size="0.003"/>
+        <geom name="{PEG_GEOM}" type="cylinder" size="{g.peg_radius_m:.9g} {g.peg_length_m / 2:.9g}"
+              pos="0 0 {-g.peg_length_m / 2:.9g}" mass="{g.peg_mass_kg:.6g}"
+              rgba="0.85 0.55 0.2 1"/>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    {' '.join(actuators)}
+  </actuator>
+  <sensor>
+    <force name="ft_force" site="{FT_SITE}"/>
+    <torque name="ft_torque" site="{FT_SITE}"/>
+  </sensor>
+</mujoco>
+"""
+
+
+def _peg_inertia_about_top(mass: float, radius: float, length: float) -> float:
+    """Transverse moment of inertia of a solid cylinder about an axis through its top face."""
+    return mass * (3 * radius**2 + length**2) / 12.0 + mass * (length / 2) ** 2
