@@ -2,8 +2,8 @@
 geometry:
   peg_radius_m: 0.01  # m, paper: 20 mm peg
   radial_clearance_m: 0.001  # m, hole radius minus peg radius (paper: 22 mm hole)
-  peg_length_m: 0.05  # m
-  peg_mass_kg: 0.1  # kg
+  peg_length_m: 0.05  # m, peg length below the F/T sensor site
+  peg_mass_kg: 0.1  # kg, peg mass (weight tared away by the sensor)
   hole_depth_m: 0.025  # m, from the top surface to the hole floor
   chamfer_m: 0.0  # m, 45-degree chamfer leg on the hole's rim (0 = sharp edge)
   ring_segments: 48  # count, convex wall wedges around the bore (multiple of 4)

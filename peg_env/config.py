@@ -30,8 +30,8 @@ class GeometryConfig:
 
     peg_radius_m: float = 0.010  # m, paper: 20 mm peg
     radial_clearance_m: float = 0.001  # m, hole radius minus peg radius (paper: 22 mm hole)
-    peg_length_m: float = 0.050  # m
-    peg_mass_kg: float = 0.10  # kg
+    peg_length_m: float = 0.050  # m, peg length below the F/T sensor site
+    peg_mass_kg: float = 0.10  # kg, peg mass (weight tared away by the sensor)
     hole_depth_m: float = 0.025  # m, from the top surface to the hole floor
     chamfer_m: float = 0.0  # m, 45-degree chamfer leg on the hole's rim (0 = sharp edge)
     ring_segments: int = 48  # count, convex wall wedges around the bore (multiple of 4)

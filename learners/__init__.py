@@ -1,0 +1,1 @@
+"""Learning components of pih: movement primitives, demonstrations and compliance models."""
