@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Any
 
+import numpy as np
 import typer
 
 app = typer.Typer(help="Force-guided peg-in-hole insertion after Jha et al. (2022): simulate "
@@ -89,6 +90,47 @@ def probe(
                  f"K_a={gac.accommodation_gain_m_per_n_s:g} m/(N·s)")
         typer.echo(f"wrote {plot_controller_traces(traces, expected, title, plot)}")
     env.close()
+
+
+@app.command()
+def demo(
+    out: Annotated[Path | None, typer.Option(
+        help="Record the demonstration on the simulated wrist and write it here (.csv/.npz).")]
+    = None,
+    plot: Annotated[Path | None, typer.Option(
+        help="Draw demonstration, DMP reproduction and three new goals (PNG).")] = None,
+    demonstration: Annotated[Path | None, typer.Option(
+        help="Demonstration to plot (default: the one shipped with pih, or --out).")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the joystick command's jitter.")] = 0,
+    config: ConfigOption = None,
+    set_: SetOption = None,
+) -> None:
+    """Regenerate the shipped demonstration (--out) and/or plot its DMP (--plot)."""
+    from learners.demo_recording import record_demonstration
+    from learners.demonstration import load_demonstration, save_demonstration
+    from peg_env.approach import DMPApproach, demonstration_path
+
+    resolved = _config(config, set_)
+    if out is None and plot is None:
+        raise typer.BadParameter("give --out PATH, --plot PATH or both")
+    if out is not None:
+        typer.echo(f"wrote {save_demonstration(record_demonstration(resolved, seed=seed), out)}")
+    if plot is not None:
+        from learners.figures import plot_dmp
+
+        source = demonstration or out or demonstration_path(resolved.approach.demonstration)
+        try:
+            recorded = load_demonstration(source)
+        except ValueError as exc:
+            raise typer.BadParameter(str(exc)) from exc
+        approach = DMPApproach(recorded)
+        dt = float(np.median(np.diff(recorded.t)))
+        reproduction = approach.dmp.rollout(dt=dt)
+        goals = [recorded.goal + np.array(d) for d in
+                 ((0.06, -0.04, 0.0), (-0.05, -0.09, 0.0), (0.03, 0.05, 0.01))]
+        generalisations = [approach.dmp.rollout(recorded.start, g, dt=dt) for g in goals]
+        written = plot_dmp(recorded.t, recorded.positions, reproduction, generalisations, plot)
+        typer.echo(f"wrote {written}")
 
 
 if __name__ == "__main__":

@@ -49,3 +49,9 @@ episode:
   insertion_depth_m: 0.005  # m, peg tip this far below the top surface = inserted
   probe_cost: 0.01  # 1, reward subtracted per probe (insertion gives +1)
   observe_correction: false  # append accumulated correction (m) and probe index
+approach:
+  mode: dmp  # -, "dmp": follow the DMP from the start; "hover": begin at rest there
+  demonstration: ''  # path, CSV/npz demonstration ("" = the one shipped with pih)
+  start_xyz_m: [-0.1, 0.08, 0.15]  # m, flange start, world
+  start_jitter_m: 0.0  # m, start drawn uniformly within ± this on each axis
+  duration_s: 0.0  # s, DMP duration (0 = the demonstration's own)

@@ -11,6 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
+GOAL_COLOURS = ("tab:blue", "tab:green", "tab:purple", "tab:brown")
 WRENCH_LABELS = ("Fx [N]", "Fy [N]", "Fz [N]", "Mx [N·m]", "My [N·m]", "Mz [N·m]")
 
 
@@ -43,5 +44,38 @@ def plot_controller_traces(traces: dict[str, dict[str, NDArray[np.float64]]],
             ax.set_xlabel("time since probe start [s]")
     axes[0, 2].legend(loc="upper left", fontsize=8)
     fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_dmp(demo_t: NDArray[np.float64], demo_x: NDArray[np.float64],
+             reproduction: tuple[NDArray[np.float64], NDArray[np.float64]],
+             generalisations: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
+             path: str | Path) -> Path:
+    """Demonstration, its DMP reproduction and rollouts to new goals (side, top, height)."""
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.5))
+    views = ((0, 2, "x [m]", "z [m]", "side view"), (0, 1, "x [m]", "y [m]", "top view"))
+    for ax, (i, j, xl, yl, title) in zip(axes[:2], views, strict=True):
+        ax.plot(demo_x[:, i], demo_x[:, j], "k-", lw=2.5, label="demonstration")
+        ax.plot(reproduction[1][:, i], reproduction[1][:, j], "--", color="tab:orange", lw=1.5,
+                label="DMP reproduction")
+        for n, (_, x) in enumerate(generalisations):
+            colour = GOAL_COLOURS[n % len(GOAL_COLOURS)]
+            ax.plot(x[:, i], x[:, j], lw=1.2, color=colour, label=f"new goal {n + 1}")
+            ax.plot(x[-1, i], x[-1, j], "o", color=colour)
+        ax.set_xlabel(xl)
+        ax.set_ylabel(yl)
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+        ax.set_aspect("equal", adjustable="datalim")
+    axes[0].legend(fontsize=8)
+    axes[2].plot(demo_t, demo_x[:, 2], "k-", lw=2.5, label="demonstration")
+    axes[2].plot(reproduction[0], reproduction[1][:, 2], "--", color="tab:orange")
+    for n, (t, x) in enumerate(generalisations):
+        axes[2].plot(t, x[:, 2], lw=1.2, color=GOAL_COLOURS[n % len(GOAL_COLOURS)])
+    axes[2].set_xlabel("time [s]")
+    axes[2].set_ylabel("z [m]")
+    axes[2].set_title("height against time")
+    axes[2].grid(alpha=0.3)
     fig.tight_layout()
     return _save(fig, path)

@@ -123,6 +123,17 @@ class EpisodeConfig:
 
 
 @dataclass(frozen=True)
+class ApproachConfig:
+    """How the wrist reaches the hover pose at reset (paper: a DMP learned from one demo)."""
+
+    mode: str = "dmp"  # -, "dmp": follow the DMP from the start; "hover": begin at rest there
+    demonstration: str = ""  # path, CSV/npz demonstration ("" = the one shipped with pih)
+    start_xyz_m: tuple[float, float, float] = (-0.10, 0.08, 0.15)  # m, flange start, world
+    start_jitter_m: float = 0.0  # m, start drawn uniformly within ± this on each axis
+    duration_s: float = 0.0  # s, DMP duration (0 = the demonstration's own)
+
+
+@dataclass(frozen=True)
 class PegInHoleConfig:
     """The whole resolved configuration."""
 
@@ -133,6 +144,7 @@ class PegInHoleConfig:
     gac: GACConfig = field(default_factory=GACConfig)
     probe: ProbeConfig = field(default_factory=ProbeConfig)
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
+    approach: ApproachConfig = field(default_factory=ApproachConfig)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         out: dict[str, dict[str, Any]] = {}
@@ -143,10 +155,12 @@ class PegInHoleConfig:
         return out
 
     def config_hash(self) -> str:
-        """Stable short hash of the physics-relevant configuration (everything but the sensor
-        noise/filter), used to refuse a model trained for another geometry."""
+        """Stable short hash of what shapes a probe's wrench (everything but the sensor
+        noise/filter and the approach path), used to refuse a model trained for another
+        geometry."""
         payload = self.to_dict()
         payload.pop("sensor")
+        payload.pop("approach")
         return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
 
     def replace(self, **overrides: Any) -> PegInHoleConfig:
@@ -157,7 +171,9 @@ class PegInHoleConfig:
 _SECTION_TYPES = {
     "geometry": GeometryConfig, "wrist": WristConfig, "contact": ContactConfig,
     "sensor": SensorConfig, "gac": GACConfig, "probe": ProbeConfig, "episode": EpisodeConfig,
+    "approach": ApproachConfig,
 }
+APPROACH_MODES = ("dmp", "hover")
 
 
 def _key_index() -> dict[str, str]:
@@ -205,6 +221,10 @@ def _coerce(section: str, cls: type, key: str, value: Any) -> Any:
         if not math.isfinite(value):
             raise ConfigError(f"{name} must be finite, got {value!r}")
         return float(value)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f"{name} must be a string, got {value!r}")
+        return value
     if isinstance(default, tuple):
         if not isinstance(value, list | tuple) or len(value) != len(default):
             raise ConfigError(f"{name} must be a list of {len(default)} numbers, got {value!r}")
@@ -276,6 +296,7 @@ def _require(condition: bool, key: str, value: Any, allowed: str) -> None:
 def validate(c: PegInHoleConfig) -> None:
     """Refuse physically impossible or numerically unsafe settings, naming the key."""
     g, w, ct, s, gac, p, e = c.geometry, c.wrist, c.contact, c.sensor, c.gac, c.probe, c.episode
+    a = c.approach
     _require(g.peg_radius_m > 0, "geometry.peg_radius_m", g.peg_radius_m, "> 0")
     _require(g.radial_clearance_m > 0, "geometry.radial_clearance_m", g.radial_clearance_m,
              "> 0 (a peg wider than or equal to the hole cannot be inserted)")
@@ -336,6 +357,13 @@ def validate(c: PegInHoleConfig) -> None:
     _require(e.insertion_depth_m > 0, "episode.insertion_depth_m", e.insertion_depth_m, "> 0")
     _require(g.peg_length_m > e.insertion_depth_m, "geometry.peg_length_m", g.peg_length_m,
              "> episode.insertion_depth_m")
+    _require(a.mode in APPROACH_MODES, "approach.mode", a.mode, f"one of {APPROACH_MODES}")
+    _require(a.start_xyz_m[2] > g.peg_length_m + p.hover_height_m, "approach.start_xyz_m",
+             a.start_xyz_m, "above the hover pose (z > peg_length_m + hover_height_m)")
+    _require(0 <= a.start_jitter_m < 0.5 * (a.start_xyz_m[2] - g.peg_length_m),
+             "approach.start_jitter_m", a.start_jitter_m, "in [0, half the start height)")
+    _require(a.duration_s >= 0, "approach.duration_s", a.duration_s,
+             ">= 0 (0 = the demonstration's)")
 
 
 def units_table(config: PegInHoleConfig) -> list[tuple[str, Any, str]]:

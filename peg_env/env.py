@@ -10,6 +10,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from .approach import DMPApproach, demonstration_path
 from .config import PegInHoleConfig, build_config
 from .physics import PegPhysics, SimulationUnstable
 from .probe import Prober, ProbeResult
@@ -101,6 +102,8 @@ class PegInHoleEnv(gym.Env):
         obs_dim = 9 if c.episode.observe_correction else 6
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(obs_dim,), dtype=np.float32)
         self.hover_z = c.geometry.peg_length_m + c.probe.hover_height_m  # flange height, m
+        self.approach = (DMPApproach.from_file(demonstration_path(c.approach.demonstration))
+                         if c.approach.mode == "dmp" else None)
         self._renderer: Any = None
         self._reset_episode_state(np.zeros(2), np.zeros(2))
 
@@ -121,11 +124,9 @@ class PegInHoleEnv(gym.Env):
                              "expected 'offset' and/or 'hole_xy'")
         estimate = hole_xy + offset
         self._reset_episode_state(hole_xy, estimate)
-        self.physics.reset(hole_xy, self._hover_pose(estimate))
-        self.prober.commanded = self._hover_pose(estimate)
-        for _ in range(3):  # let the actuators take up the (compensated) load before taring
-            self.physics.tick()
+        self._approach(hole_xy, self._hover_pose(estimate))
         self.sensor.tare(self.physics.raw_wrench())
+        self._approach_time = self.physics.time_s
         self._last_obs = self._observe(self.prober.read(self.np_random))
         if self.render_mode == "human":
             self.render()
@@ -179,6 +180,27 @@ class PegInHoleEnv(gym.Env):
 
     # -- the story of one step -----------------------------------------------------------------
 
+    def _approach(self, hole_xy: NDArray[np.float64], hover: NDArray[np.float64]) -> None:
+        """Bring the wrist to rest at the hover pose: along the DMP rollout from the start pose,
+        or (mode "hover") placed there directly. The sensor is not tared yet, so the approach
+        reads raw-minus-previous-bias; its peak force is judged from contacts instead."""
+        if self.approach is None:
+            self.physics.reset(hole_xy, hover)
+            self.prober.commanded = hover.copy()
+            for _ in range(3):  # let the actuators take up the (compensated) load
+                self.physics.tick()
+            return
+        a = self.config.approach
+        start = np.array(a.start_xyz_m) + self.np_random.uniform(
+            -a.start_jitter_m, a.start_jitter_m, size=3)
+        start_pose = np.r_[start, 0.0, 0.0, 0.0]
+        self.physics.reset(hole_xy, start_pose)
+        self.prober.commanded = start_pose
+        path = self.approach.trajectory(start, hover[:3], self.config.wrist.control_dt_s,
+                                        a.duration_s)
+        self._approach_contacts = self.prober.follow(path)
+        self.prober.move_to(hover, self.np_random)
+
     def _validate_action(self, action: Any) -> NDArray[np.float64]:
         a = np.asarray(action, dtype=float).reshape(-1)
         if a.shape != (2,):
@@ -229,6 +251,8 @@ class PegInHoleEnv(gym.Env):
         self._failure: str | None = None
         self._unstable_reason = ""
         self._action_clipped = False
+        self._approach_time = 0.0
+        self._approach_contacts = 0
         self._done = False
         self._last_obs = np.zeros(self.observation_space.shape, dtype=np.float32)
 
@@ -255,6 +279,8 @@ class PegInHoleEnv(gym.Env):
             "action_clipped": self._action_clipped,
             "hole_xy": self._hole_xy.copy(),
             "estimate_xy": self._estimate_xy.copy(),
+            "approach_time": self._approach_time,
+            "approach_contacts": self._approach_contacts,
         }
         if self._unstable_reason:
             info["unstable_reason"] = self._unstable_reason

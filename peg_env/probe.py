@@ -102,6 +102,18 @@ class Prober:
         self.commanded = target.copy()
         return peak
 
+    def follow(self, path_xyz: NDArray[np.float64]) -> int:
+        """Command one position per control tick (rotation held at zero); returns the number
+        of ticks with the peg in contact, which a clean approach keeps at zero."""
+        contact_ticks = 0
+        for point in path_xyz:
+            self.commanded[:3] = point
+            self.commanded[3:] = 0.0
+            self.physics.command(self.commanded)
+            self.physics.tick()
+            contact_ticks += self.physics.peg_contacts() > 0
+        return contact_ticks
+
     def probe(self, rng: np.random.Generator, controller: str = "gac",
               duration_s: float | None = None, record: bool = False) -> ProbeResult:
         """Descend under the GAC (or the plain stiffness follower, for comparison).

@@ -13,6 +13,6 @@ from peg_env.env import PegInHoleEnv
 def env() -> PegInHoleEnv:
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a MuJoCo or Gymnasium warning at build time is a bug
-        environment = PegInHoleEnv()
+        environment = PegInHoleEnv(mode="hover")  # probe physics; the DMP approach is tested apart
     yield environment
     environment.close()
