@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -131,6 +132,58 @@ def demo(
         generalisations = [approach.dmp.rollout(recorded.start, g, dt=dt) for g in goals]
         written = plot_dmp(recorded.t, recorded.positions, reproduction, generalisations, plot)
         typer.echo(f"wrote {written}")
+
+
+@app.command("collect")
+def collect_command(
+    out: Annotated[Path, typer.Option(help="Dataset file to write (.npz).")] = Path(
+        "runs/probes.npz"),
+    n: Annotated[int, typer.Option("--n", min=1, help="Number of probes (paper: 1,200).")]
+    = 1200,
+    seed: Annotated[int, typer.Option(help="Master seed of offsets and per-probe seeds.")] = 0,
+    workers: Annotated[int | None, typer.Option(
+        help="Worker processes (default: all cores). The data do not depend on it.")] = None,
+    resume: Annotated[bool, typer.Option(
+        help="Continue an interrupted collection of the same seed/size/config.")] = False,
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing dataset file.")] = False,
+    traces: Annotated[bool, typer.Option(
+        help="Also store each probe's wrench time series (28 Hz, float32).")] = False,
+    chunk_size: Annotated[int, typer.Option(
+        min=1, help="Probes per atomically written chunk (what an interruption can lose).")]
+    = 25,
+    config: ConfigOption = None,
+    set_: SetOption = None,
+) -> None:
+    """Collect wrench/offset pairs: one GAC probe per offset drawn from U[-R, R]^2.
+
+    Chunks are written atomically into OUT.parts/ as they finish; after a crash or Ctrl-C,
+    rerun with --resume to finish without repeating or dropping a probe.
+    """
+    from tqdm import tqdm
+
+    from learners.collect import DatasetError, collect, uniform_plan
+
+    resolved = _config(config, set_)
+    plan = uniform_plan(resolved, n, seed, traces=traces, chunk_size=chunk_size)
+    bar = tqdm(total=n, unit="probe", desc="collect")
+
+    def progress(done: int, total: int) -> None:
+        bar.update(done - bar.n)
+
+    start = time.perf_counter()
+    try:
+        path = collect(plan, out, workers=workers, resume=resume, overwrite=overwrite,
+                       progress=progress)
+    except (FileExistsError, DatasetError) as exc:
+        bar.close()
+        raise typer.BadParameter(str(exc)) from exc
+    except KeyboardInterrupt:
+        bar.close()
+        typer.echo(f"interrupted; finished chunks are kept. Resume with: pih collect --out {out} "
+                   f"--n {n} --seed {seed} --resume", err=True)
+        raise typer.Exit(130) from None
+    bar.close()
+    typer.echo(f"wrote {path}: {n} probes in {time.perf_counter() - start:.1f} s")
 
 
 if __name__ == "__main__":

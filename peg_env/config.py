@@ -100,9 +100,9 @@ class ProbeConfig:
     """One quasi-static contact probe: GAC descent until the wrench settles or the peg inserts."""
 
     hover_height_m: float = 0.002  # m, peg tip above the top surface at the probe start
-    convergence_window_s: float = 0.15  # s, wrench must stay within tolerance over this window
-    force_tolerance_n: float = 0.02  # N, max spread of each force component over the window
-    torque_tolerance_nm: float = 0.0005  # N·m, max spread of each moment component over window
+    convergence_window_s: float = 0.15  # s, window of the quasi-steady test and wrench mean
+    force_tolerance_n: float = 0.01  # N, max drift of each force's half-window mean
+    torque_tolerance_nm: float = 0.0002  # N·m, max drift of each moment's half-window mean
     min_contact_force_n: float = 0.5  # N, |Fz| needed before a probe can count as converged
     timeout_s: float = 30.0  # s, time cap of one probe (the paper recorded 30 s)
     move_speed_m_per_s: float = 0.05  # m/s, speed of retract and lateral repositioning moves

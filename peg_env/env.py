@@ -124,7 +124,12 @@ class PegInHoleEnv(gym.Env):
                              "expected 'offset' and/or 'hole_xy'")
         estimate = hole_xy + offset
         self._reset_episode_state(hole_xy, estimate)
-        self._approach(hole_xy, self._hover_pose(estimate))
+        try:
+            self._approach(hole_xy, self._hover_pose(estimate))
+        except SimulationUnstable as exc:  # reset cannot end an episode: refuse clearly
+            raise SimulationUnstable(f"the approach at reset is unstable with this "
+                                     f"configuration ({exc}); check stiffness, inertia and "
+                                     "timestep settings") from None
         self.sensor.tare(self.physics.raw_wrench())
         self._approach_time = self.physics.time_s
         self._last_obs = self._observe(self.prober.read(self.np_random))

@@ -3,10 +3,11 @@
 A probe descends along the insertion axis (-z) with constant reference velocity under the GAC
 (paper Eq. 1) until the tared wrench is quasi-steady, the peg is inserted, or a time cap is hit.
 Quasi-steady means: in contact (|Fz| above a threshold) and, over the last
-`convergence_window_s`, every force component stayed within `force_tolerance_n` and every moment
-within `torque_tolerance_nm` (max minus min). Because the GAC approaches its fixed point
-exponentially with time constant f/(v K_z), a window spread below tolerance bounds the remaining
-error to roughly tolerance × time constant / window.
+`convergence_window_s`, the mean wrench of the newer half of the window differs from the older
+half's by at most `force_tolerance_n` per force and `torque_tolerance_nm` per moment component.
+The probe then reports the window's mean wrench. Because the GAC approaches its fixed point
+exponentially with time constant f/(v K_z), a drift below tolerance over half a window bounds
+the remaining error to roughly tolerance × time constant / (window / 2).
 """
 
 from __future__ import annotations
@@ -35,11 +36,19 @@ class ProbeResult:
 
 
 class ConvergenceMonitor:
-    """Sliding-window spread test of the wrench (pure numpy, no allocation per sample)."""
+    """Sliding-window test of quasi-steadiness, and the window-mean wrench it certifies.
+
+    Converged when in contact and the means of the window's older and newer halves differ by at
+    most the tolerance on every component. Comparing half-window means rather than the raw
+    spread keeps the test meaningful when flat-on-flat contact makes the load split over the
+    contact points flicker from tick to tick (statically indeterminate), and when the sensor is
+    noisy; the reported quasi-static wrench is the window mean for the same reason.
+    """
 
     def __init__(self, window_samples: int, force_tol_n: float, torque_tol_nm: float,
                  min_contact_force_n: float) -> None:
-        self.buffer = np.zeros((window_samples, 6))
+        self.half = max(2, window_samples // 2)
+        self.buffer = np.zeros((2 * self.half, 6))
         self.tolerance = np.array([force_tol_n] * 3 + [torque_tol_nm] * 3)
         self.min_contact_force_n = min_contact_force_n
         self.count = 0
@@ -47,15 +56,28 @@ class ConvergenceMonitor:
     def reset(self) -> None:
         self.count = 0
 
+    @property
+    def full(self) -> bool:
+        return self.count >= self.buffer.shape[0]
+
+    def _halves(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        ordered = np.roll(self.buffer, -(self.count % self.buffer.shape[0]), axis=0)
+        return ordered[:self.half].mean(axis=0), ordered[self.half:].mean(axis=0)
+
+    def mean(self) -> NDArray[np.float64]:
+        """Mean wrench over the window (valid once `full`)."""
+        return self.buffer.mean(axis=0)
+
     def update(self, wrench: NDArray[np.float64]) -> bool:
-        """Add one sample; True once the last full window is within tolerance and in contact."""
-        n = self.buffer.shape[0]
-        self.buffer[self.count % n] = wrench
+        """Add one sample; True once the window is full, in contact and settled."""
+        self.buffer[self.count % self.buffer.shape[0]] = wrench
         self.count += 1
-        if self.count < n or abs(wrench[2]) < self.min_contact_force_n:
+        if not self.full:
             return False
-        spread = self.buffer.max(axis=0) - self.buffer.min(axis=0)
-        return bool(np.all(spread <= self.tolerance))
+        older, newer = self._halves()
+        if abs(newer[2]) < self.min_contact_force_n:
+            return False
+        return bool(np.all(np.abs(newer - older) <= self.tolerance))
 
 
 class Prober:
@@ -152,7 +174,8 @@ class Prober:
             inserted = self.inserted()
             if duration_s is None and (converged or inserted):
                 break
-        return ProbeResult(wrench=wrench, converged=converged, inserted=inserted,
+        quasi_static = self.monitor.mean() if self.monitor.full and not inserted else wrench
+        return ProbeResult(wrench=quasi_static, converged=converged, inserted=inserted,
                            peak_force_n=peak, duration_s=self.physics.time_s - t0,
                            trace=trace.arrays() if trace is not None else None)
 

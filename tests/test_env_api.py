@@ -10,6 +10,7 @@ from gymnasium.utils.env_checker import check_env
 import peg_env
 from peg_env.config import ConfigError
 from peg_env.env import PegInHoleEnv
+from peg_env.physics import SimulationUnstable
 
 
 def test_registered_under_both_names() -> None:
@@ -139,7 +140,10 @@ def test_step_after_episode_end_raises(env: PegInHoleEnv) -> None:
 
 def test_instability_ends_episode_without_nan() -> None:
     # An absurd rotational stiffness with no inertia makes the explicit spring blow up.
-    env = PegInHoleEnv(rotational_stiffness_nm_per_rad=1e12, rotational_armature_kg_m2=0.0)
+    unstable = {"rotational_stiffness_nm_per_rad": 1e12, "rotational_armature_kg_m2": 0.0}
+    with pytest.raises(SimulationUnstable, match="approach at reset is unstable"):
+        PegInHoleEnv(**unstable).reset(seed=0)
+    env = PegInHoleEnv(mode="hover", **unstable)  # at rest until contact excites rotation
     obs, _ = env.reset(seed=0, options={"offset": (0.004, 0.0)})
     obs, _, terminated, truncated, info = env.step([0.0, 0.0])
     assert info["failure"] == "unstable" and truncated and not terminated

@@ -1,0 +1,365 @@
+"""The data-collection learner (`pih collect`): wrench/offset pairs from GAC probes.
+
+With the hole at its known position, each probe introduces an offset d ~ U[-R, R]^2 (paper,
+"Experiment Details"), runs one GAC probe through the env and records the quasi-steady wrench.
+
+Determinism: the plan (every offset and every per-probe seed) is drawn up front from the master
+seed, and each probe runs on a fresh `reset(seed=probe_seed)`, so the dataset is the same for any
+number of workers and any interruption history.
+
+Crash safety: probes are run in fixed chunks; each finished chunk is written atomically (temp
+file + rename) into `<out>.parts/`, next to a `plan.json`. `resume=True` reruns only the missing
+chunks; the final file is assembled atomically and the parts are removed.
+
+File format (schema 1), an `.npz` readable with plain `np.load(path)` (no pickle):
+- `wrench` (N, 6) float64: Fx, Fy, Fz [N], Mx, My, Mz [N·m] at the end of the probe;
+- `offset` (N, 2) float64: peg minus hole position x, y [m] (the label);
+- `converged`, `inserted` (N,) bool; `probe_seed` (N,) int64; `duration_s` (N,) float64;
+- optional `trace_wrench` (N, T, 6) float32, `trace_time_s` (N, T) float32 and `trace_length`
+  (N,) int64: each probe's wrench downsampled to `trace_rate_hz`, zero-padded;
+- `meta`: a JSON string with schema_version, package version, the full resolved config, its
+  hash, seed, creation time, n_probes, and a SHA-256 of every array (tamper check).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import multiprocessing as mp
+import os
+import shutil
+import tempfile
+import time
+import zipfile
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from peg_env.config import PegInHoleConfig, build_config
+
+SCHEMA_VERSION = 1
+CHUNK_SIZE = 25  # probes per atomically written chunk
+TRACE_RATE_HZ = 28.0  # Hz, sample rate of stored traces (every 10th control tick at 280 Hz)
+ARRAY_KEYS = ("wrench", "offset", "converged", "inserted", "probe_seed", "duration_s")
+TRACE_KEYS = ("trace_wrench", "trace_time_s", "trace_length")
+
+
+class DatasetError(ValueError):
+    """A dataset or partial-collection file that is missing, malformed or tampered with."""
+
+
+@dataclass(frozen=True)
+class CollectionPlan:
+    """Everything that determines a collection's content."""
+
+    offsets: NDArray[np.float64]  # (N, 2) m
+    probe_seeds: NDArray[np.int64]  # (N,)
+    seed: int
+    config: PegInHoleConfig
+    traces: bool
+    chunk_size: int = CHUNK_SIZE
+
+    @property
+    def n_probes(self) -> int:
+        return int(self.offsets.shape[0])
+
+    def chunks(self) -> list[range]:
+        return [range(i, min(i + self.chunk_size, self.n_probes))
+                for i in range(0, self.n_probes, self.chunk_size)]
+
+    def fingerprint(self) -> str:
+        h = hashlib.sha256()
+        h.update(np.ascontiguousarray(self.offsets).tobytes())
+        h.update(np.ascontiguousarray(self.probe_seeds).tobytes())
+        h.update(json.dumps(self.config.to_dict(), sort_keys=True).encode())
+        h.update(f"{self.traces}/{self.chunk_size}".encode())
+        return h.hexdigest()
+
+
+def uniform_plan(config: PegInHoleConfig, n_probes: int, seed: int, traces: bool = False,
+                 chunk_size: int = CHUNK_SIZE) -> CollectionPlan:
+    """The paper's plan: offsets drawn independently from U[-R, R] on x and y."""
+    if n_probes < 1:
+        raise ValueError(f"n_probes must be >= 1, got {n_probes}")
+    rng = np.random.default_rng(seed)
+    r = config.episode.offset_range_m
+    offsets = rng.uniform(-r, r, size=(n_probes, 2))
+    return explicit_plan(config, offsets, seed, traces, rng, chunk_size)
+
+
+def explicit_plan(config: PegInHoleConfig, offsets: NDArray[np.float64], seed: int,
+                  traces: bool = False, rng: np.random.Generator | None = None,
+                  chunk_size: int = CHUNK_SIZE) -> CollectionPlan:
+    """A plan over given offsets (e.g. a sweep along y at fixed x)."""
+    offsets = np.asarray(offsets, dtype=float)
+    if offsets.ndim != 2 or offsets.shape[1] != 2 or not np.all(np.isfinite(offsets)):
+        raise ValueError("offsets must be a finite (N, 2) array in metres")
+    if chunk_size < 1:
+        raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
+    rng = rng if rng is not None else np.random.default_rng(seed)
+    probe_seeds = rng.integers(0, 2**31 - 1, size=offsets.shape[0], dtype=np.int64)
+    return CollectionPlan(offsets, probe_seeds, seed, config, traces, chunk_size)
+
+
+# -- running probes ------------------------------------------------------------------------
+
+_WORKER_ENV: Any = None
+
+
+def _worker_init(config_dict: dict[str, Any]) -> None:
+    global _WORKER_ENV
+    from peg_env.env import PegInHoleEnv
+
+    _WORKER_ENV = PegInHoleEnv(build_config(config_dict, mode="hover"))
+
+
+def _run_chunk(args: tuple[int, NDArray[np.float64], NDArray[np.int64], bool]
+               ) -> tuple[int, dict[str, NDArray[Any]]]:
+    """Probe every offset of one chunk on this process's env."""
+    index, offsets, seeds, traces = args
+    env = _WORKER_ENV
+    n = offsets.shape[0]
+    out: dict[str, Any] = {
+        "wrench": np.zeros((n, 6)), "offset": offsets.copy(),
+        "converged": np.zeros(n, bool), "inserted": np.zeros(n, bool),
+        "probe_seed": seeds.copy(), "duration_s": np.zeros(n),
+    }
+    trace_list = []
+    stride = max(1, round(env.config.wrist.control_rate_hz / TRACE_RATE_HZ))
+    for i in range(n):
+        env.reset(seed=int(seeds[i]), options={"offset": offsets[i]})
+        try:
+            result = env.prober.probe(env.np_random, record=traces)
+        except Exception as exc:  # instability: record it as a non-converged probe, loudly
+            raise RuntimeError(f"probe at offset {offsets[i]} failed: {exc}") from exc
+        out["wrench"][i] = result.wrench
+        out["converged"][i] = result.converged
+        out["inserted"][i] = result.inserted
+        out["duration_s"][i] = result.duration_s
+        if traces and result.trace is not None:
+            trace_list.append((result.trace["time_s"][::stride], result.trace["wrench"][::stride]))
+    if traces:
+        length = max(len(t) for t, _ in trace_list)
+        out["trace_wrench"] = np.zeros((n, length, 6), np.float32)
+        out["trace_time_s"] = np.zeros((n, length), np.float32)
+        out["trace_length"] = np.zeros(n, np.int64)
+        for i, (t, w) in enumerate(trace_list):
+            out["trace_wrench"][i, :len(t)] = w
+            out["trace_time_s"][i, :len(t)] = t
+            out["trace_length"][i] = len(t)
+    return index, out
+
+
+# -- files ---------------------------------------------------------------------------------
+
+def _atomic_savez(path: Path, arrays: dict[str, NDArray[Any]]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, **arrays)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _load_npz(path: Path) -> dict[str, NDArray[Any]]:
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+    except FileNotFoundError as exc:
+        raise DatasetError(f"{path}: no such file") from exc
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:
+        raise DatasetError(f"{path}: not a readable npz file (truncated or corrupt?): {exc}") \
+            from exc
+
+
+def _array_digest(array: NDArray[Any]) -> str:
+    h = hashlib.sha256(str(array.dtype).encode() + str(array.shape).encode())
+    h.update(np.ascontiguousarray(array).tobytes())
+    return h.hexdigest()
+
+
+def _parts_dir(out: Path) -> Path:
+    return out.with_name(out.name + ".parts")
+
+
+def _chunk_path(parts: Path, index: int) -> Path:
+    return parts / f"chunk_{index:05d}.npz"
+
+
+def _package_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("pih")
+    except Exception:  # running from a source tree that is not installed
+        return "unknown"
+
+
+def collect(plan: CollectionPlan, out: str | Path, workers: int | None = None,
+            resume: bool = False, overwrite: bool = False,
+            progress: Callable[[int, int], None] | None = None) -> Path:
+    """Run the plan, writing chunks as they finish, and assemble `out`.
+
+    `progress(done, total)` is called after each chunk (the CLI hangs a tqdm bar on it).
+    """
+    out = Path(out)
+    parts = _parts_dir(out)
+    if out.exists() and not overwrite:
+        raise FileExistsError(f"{out} exists; pass overwrite=True (--overwrite) to replace it")
+    plan_file = parts / "plan.json"
+    fingerprint = plan.fingerprint()
+    if parts.exists():
+        if not resume:
+            raise FileExistsError(f"{parts} holds an unfinished collection; resume it "
+                                  "(--resume) or delete the folder")
+        stored = json.loads(plan_file.read_text(encoding="utf-8")) if plan_file.exists() else {}
+        if stored.get("fingerprint") != fingerprint:
+            raise DatasetError(f"{parts} belongs to a different collection (other seed, size, "
+                               "config or traces setting); delete it or match the original")
+        created = stored["created"]
+    else:
+        parts.mkdir(parents=True)
+        created = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+        _atomic_write_text(plan_file, json.dumps({"fingerprint": fingerprint,
+                                                  "created": created}))
+    chunks = plan.chunks()
+    todo = [i for i in range(len(chunks)) if not _chunk_is_valid(_chunk_path(parts, i),
+                                                                 len(chunks[i]))]
+    done = plan.n_probes - sum(len(chunks[i]) for i in todo)
+    if progress:
+        progress(done, plan.n_probes)
+    for index, arrays in _run_chunks(plan, chunks, todo, workers):
+        _atomic_savez(_chunk_path(parts, index), arrays)
+        done += len(chunks[index])
+        if progress:
+            progress(done, plan.n_probes)
+    _assemble(plan, parts, out, created)
+    shutil.rmtree(parts)
+    return out
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def _chunk_is_valid(path: Path, expected: int) -> bool:
+    if not path.exists():
+        return False
+    try:
+        arrays = _load_npz(path)
+    except DatasetError:
+        return False
+    return all(k in arrays for k in ARRAY_KEYS) and arrays["offset"].shape[0] == expected
+
+
+def _run_chunks(plan: CollectionPlan, chunks: list[range], todo: list[int],
+                workers: int | None) -> Iterator[tuple[int, dict[str, NDArray[Any]]]]:
+    jobs = [(i, plan.offsets[chunks[i].start:chunks[i].stop],
+             plan.probe_seeds[chunks[i].start:chunks[i].stop], plan.traces) for i in todo]
+    n_workers = min(workers or os.cpu_count() or 1, max(1, len(jobs)))
+    config_dict = plan.config.to_dict()
+    if n_workers <= 1:
+        _worker_init(config_dict)
+        for job in jobs:
+            yield _run_chunk(job)
+        return
+    ctx = mp.get_context("spawn")  # no MuJoCo state inherited through fork
+    with ctx.Pool(n_workers, initializer=_worker_init, initargs=(config_dict,)) as pool:
+        yield from pool.imap_unordered(_run_chunk, jobs)
+
+
+def _assemble(plan: CollectionPlan, parts: Path, out: Path, created: str) -> None:
+    pieces = [_load_npz(_chunk_path(parts, i)) for i in range(len(plan.chunks()))]
+    arrays: dict[str, NDArray[Any]] = {}
+    for key in ARRAY_KEYS:
+        arrays[key] = np.concatenate([p[key] for p in pieces])
+    if plan.traces:
+        length = max(p["trace_wrench"].shape[1] for p in pieces)
+        n = plan.n_probes
+        arrays["trace_wrench"] = np.zeros((n, length, 6), np.float32)
+        arrays["trace_time_s"] = np.zeros((n, length), np.float32)
+        row = 0
+        for p in pieces:
+            m, t = p["trace_wrench"].shape[:2]
+            arrays["trace_wrench"][row:row + m, :t] = p["trace_wrench"]
+            arrays["trace_time_s"][row:row + m, :t] = p["trace_time_s"]
+            row += m
+        arrays["trace_length"] = np.concatenate([p["trace_length"] for p in pieces])
+    meta = {
+        "schema_version": SCHEMA_VERSION,
+        "package": "pih",
+        "package_version": _package_version(),
+        "created": created,
+        "seed": plan.seed,
+        "n_probes": plan.n_probes,
+        "config": plan.config.to_dict(),
+        "config_hash": plan.config.config_hash(),
+        "plan_fingerprint": plan.fingerprint(),
+        "array_sha256": {k: _array_digest(v) for k, v in arrays.items()},
+    }
+    arrays["meta"] = np.array(json.dumps(meta, sort_keys=True))
+    _atomic_savez(out, arrays)
+
+
+# -- reading -------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Dataset:
+    """A loaded, verified collection."""
+
+    wrench: NDArray[np.float64]
+    offset: NDArray[np.float64]
+    converged: NDArray[np.bool_]
+    inserted: NDArray[np.bool_]
+    probe_seed: NDArray[np.int64]
+    duration_s: NDArray[np.float64]
+    meta: dict[str, Any]
+    traces: dict[str, NDArray[Any]] | None = None
+
+    def __len__(self) -> int:
+        return int(self.offset.shape[0])
+
+    @property
+    def contact_mask(self) -> NDArray[np.bool_]:
+        """Probes that ended resting on the surface with a settled wrench (the training set)."""
+        return self.converged & ~self.inserted
+
+
+def load_dataset(path: str | Path) -> Dataset:
+    """Read and verify a dataset; raises `DatasetError` naming what is wrong."""
+    path = Path(path)
+    arrays = _load_npz(path)
+    if "meta" not in arrays:
+        raise DatasetError(f"{path}: no 'meta' record; not a pih dataset")
+    try:
+        meta = json.loads(str(arrays.pop("meta")))
+    except json.JSONDecodeError as exc:
+        raise DatasetError(f"{path}: metadata is not valid JSON: {exc}") from exc
+    if meta.get("schema_version") != SCHEMA_VERSION:
+        raise DatasetError(f"{path}: schema version {meta.get('schema_version')!r}, this pih "
+                           f"reads {SCHEMA_VERSION}")
+    missing = [k for k in ARRAY_KEYS if k not in arrays]
+    if missing:
+        raise DatasetError(f"{path}: missing arrays {missing}")
+    digests = meta.get("array_sha256", {})
+    for key, array in arrays.items():
+        if digests.get(key) != _array_digest(array):
+            raise DatasetError(f"{path}: array {key!r} does not match its recorded checksum "
+                               "(file modified after it was written)")
+    n = meta.get("n_probes")
+    if any(arrays[k].shape[0] != n for k in ARRAY_KEYS):
+        raise DatasetError(f"{path}: arrays disagree on the number of probes ({n})")
+    traces = {k: arrays[k] for k in TRACE_KEYS if k in arrays} or None
+    return Dataset(traces=traces, meta=meta, **{k: arrays[k] for k in ARRAY_KEYS})

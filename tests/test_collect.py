@@ -1,0 +1,124 @@
+"""Data collection: determinism across workers, crash-and-resume, tamper detection."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from learners.collect import DatasetError, collect, load_dataset, uniform_plan
+from peg_env.config import build_config
+
+N, CHUNK = 24, 4
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("ref") / "probes.npz"
+    collect(uniform_plan(build_config(), N, seed=5, chunk_size=CHUNK), out, workers=1)
+    return out
+
+
+def _arrays(path: Path) -> dict[str, np.ndarray]:
+    with np.load(path, allow_pickle=False) as data:
+        return {k: data[k] for k in data.files if k != "meta"}
+
+
+def _meta(path: Path) -> dict:
+    with np.load(path, allow_pickle=False) as data:
+        return json.loads(str(data["meta"]))
+
+
+def _same_dataset(a: Path, b: Path) -> None:
+    arrays_a, arrays_b = _arrays(a), _arrays(b)
+    assert arrays_a.keys() == arrays_b.keys()
+    for key in arrays_a:
+        assert np.array_equal(arrays_a[key], arrays_b[key]), key
+    meta_a, meta_b = _meta(a), _meta(b)
+    for meta in (meta_a, meta_b):
+        meta.pop("created")
+    assert meta_a == meta_b
+
+
+def test_dataset_is_self_describing_and_plain_numpy(reference: Path) -> None:
+    data = load_dataset(reference)
+    assert len(data) == N and data.wrench.shape == (N, 6) and data.offset.shape == (N, 2)
+    r = build_config().episode.offset_range_m
+    assert np.all(np.abs(data.offset) <= r)
+    assert data.meta["config_hash"] == build_config().config_hash()
+    assert data.meta["seed"] == 5 and data.meta["schema_version"] == 1
+    assert data.converged[~data.inserted].all()  # every probe on the rim settled
+    raw = np.load(reference, allow_pickle=False)  # what a user without pih does
+    assert raw["wrench"].dtype == np.float64
+
+
+def test_two_workers_give_the_identical_dataset(reference: Path, tmp_path: Path) -> None:
+    out = tmp_path / "two.npz"
+    collect(uniform_plan(build_config(), N, seed=5, chunk_size=CHUNK), out, workers=2)
+    _same_dataset(reference, out)
+
+
+def test_killed_collection_resumes_to_the_identical_dataset(reference: Path,
+                                                            tmp_path: Path) -> None:
+    out = tmp_path / "killed.npz"
+    parts = out.with_name(out.name + ".parts")
+    cmd = [sys.executable, "-c", "from cli import app; app()", "collect", "--out", str(out),
+           "--n", str(N), "--seed", "5", "--workers", "1", "--chunk-size", str(CHUNK)]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and len(list(parts.glob("chunk_*.npz"))) < 2:
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done = len(list(parts.glob("chunk_*.npz")))
+    assert not out.exists() and 2 <= done < N // CHUNK, done
+    with pytest.raises(FileExistsError, match="resume"):
+        collect(uniform_plan(build_config(), N, seed=5, chunk_size=CHUNK), out, workers=1)
+    with pytest.raises(DatasetError, match="different collection"):
+        collect(uniform_plan(build_config(), N, seed=6, chunk_size=CHUNK), out, resume=True)
+    collect(uniform_plan(build_config(), N, seed=5, chunk_size=CHUNK), out, workers=1,
+            resume=True)
+    assert not parts.exists()
+    _same_dataset(reference, out)
+
+
+def test_truncated_file_is_rejected(reference: Path, tmp_path: Path) -> None:
+    bad = tmp_path / "truncated.npz"
+    bad.write_bytes(reference.read_bytes()[: reference.stat().st_size // 2])
+    with pytest.raises(DatasetError, match="truncated or corrupt"):
+        load_dataset(bad)
+
+
+def test_tampered_file_is_rejected(reference: Path, tmp_path: Path) -> None:
+    arrays = _arrays(reference)
+    arrays["offset"][3, 0] += 1e-4
+    bad = tmp_path / "tampered.npz"
+    np.savez(bad, meta=np.array(json.dumps(_meta(reference))), **arrays)
+    with pytest.raises(DatasetError, match="checksum"):
+        load_dataset(bad)
+
+
+def test_missing_metadata_is_rejected(reference: Path, tmp_path: Path) -> None:
+    bad = tmp_path / "nometa.npz"
+    np.savez(bad, **_arrays(reference))
+    with pytest.raises(DatasetError, match="meta"):
+        load_dataset(bad)
+
+
+def test_traces_are_stored_downsampled(tmp_path: Path) -> None:
+    out = tmp_path / "traces.npz"
+    collect(uniform_plan(build_config(), 3, seed=1, traces=True), out, workers=1)
+    data = load_dataset(out)
+    assert data.traces is not None
+    wrench, length = data.traces["trace_wrench"], data.traces["trace_length"]
+    assert wrench.dtype == np.float32 and wrench.shape[0] == 3
+    i = int(np.argmax(length))
+    assert abs(wrench[i, length[i] - 1, 2] - data.wrench[i, 2]) < 0.1  # ends at the result
