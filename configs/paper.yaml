@@ -23,6 +23,8 @@ contact:
   solimp: [0.95, 0.99, 0.0005]  # 1, 1, m: dmin, dmax, width
   impratio: 1.0  # 1, frictional-to-normal impedance ratio (elliptic cones)
   margin_m: 0.0  # m, contact detection margin
+  ccd_tolerance: 1.0e-10  # m, convex collider tolerance (1e-6 gave bogus deep contacts)
+  ccd_iterations: 200  # count, convex collider iteration cap
 sensor:
   force_noise_std_n: 0.0  # N, Gaussian noise per force component
   torque_noise_std_nm: 0.0  # N·m, Gaussian noise per torque component

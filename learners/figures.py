@@ -79,3 +79,43 @@ def plot_dmp(demo_t: NDArray[np.float64], demo_x: NDArray[np.float64],
     axes[2].grid(alpha=0.3)
     fig.tight_layout()
     return _save(fig, path)
+
+
+def plot_wrench_vs_misalignment(y_m: NDArray[np.float64], wrench: NDArray[np.float64],
+                                inserted: NDArray[np.bool_], fixed_x_m: float,
+                                path: str | Path) -> Path:
+    """All six wrench components against the y offset at fixed x (paper Fig. 4)."""
+    fig, axes = plt.subplots(2, 3, figsize=(13, 6.5), sharex=True)
+    contact = ~inserted
+    for i, ax in enumerate(axes.flat):
+        ax.plot(y_m[contact] * 1e3, wrench[contact, i], "o-", ms=3, lw=1)
+        if inserted.any():
+            ax.plot(y_m[inserted] * 1e3, np.zeros(inserted.sum()), "x", color="tab:green",
+                    label="inserted (no contact wrench)")
+        ax.set_ylabel(WRENCH_LABELS[i])
+        ax.grid(alpha=0.3)
+        if i >= 3:
+            ax.set_xlabel("misalignment y [mm]")
+    if inserted.any():
+        axes[0, 0].legend(fontsize=8)
+    fig.suptitle(f"Quasi-static wrench against misalignment along y at x = {fixed_x_m * 1e3:.1f}"
+                 " mm (GAC probe)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_rmse_vs_misalignment(result: dict, path: str | Path) -> Path:
+    """Mean RMSE of the GP regressors against |misalignment| per axis (paper Fig. 5)."""
+    edges = result["bin_edges_m"] * 1e3
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    for axis, name in enumerate("xy"):
+        mean, std = result["mean_rmse_m"][axis] * 1e3, result["std_rmse_m"][axis] * 1e3
+        ax.errorbar(centres, mean, yerr=std, marker="o", capsize=3, label=f"{name} axis")
+    ax.set_xlabel("|misalignment| along the axis [mm]")
+    ax.set_ylabel("RMSE of predicted offset [mm]")
+    ax.set_title(f"GP regression, mean ± std over {result['n_models']} random splits")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    return _save(fig, path)

@@ -10,16 +10,25 @@ Kernels (inputs are standardised, so length-scales are in units of one input std
 * regressor: ``C * RBF + WhiteKernel`` (the paper's RBF + white sum; the constant ``C`` lets the
   signal amplitude be learned instead of being pinned to the target variance), ``normalize_y``.
 * classifier: ``C * RBF``. The paper uses the same sum-kernel here, but for a Laplace GPC the
-  Bernoulli likelihood already models label noise and the white term only adds an independent
-  latent jitter on the training points, which lowers the marginal likelihood: its noise level
-  collapses to the lower bound in every measurement we made (ConvergenceWarning "noise_level is
-  close to the specified lower bound"), i.e. the optimiser switches it off. It is therefore dropped
-  by default; ``gpc_white_kernel=True`` restores it for comparison.
+  Bernoulli likelihood already models label noise and a white term only adds latent jitter that
+  the amplitude dwarfs. Measured on synthetic data: fitted on all 1,200 points its noise level
+  collapses to the lower bound (1e-5, with the ConvergenceWarning); on subsamples it stays at a
+  negligible ~0.01 against a latent variance of 100. Length-scales, accuracy and log-loss are
+  unchanged (max |p difference| 4e-4), but the hyper-parameter search is 3x slower (one axis,
+  1,200 points, no restarts: 34 s -> 106 s). So it is dropped; ``gpc_white_kernel=True`` restores
+  it.
 
-Speed: hyper-parameters are optimised on a random subsample (``max_opt_points``) and the final
-models are refitted on all points with ``optimizer=None``. Laplace GPC hyper-parameter search is
-O(n^3) per Newton step per L-BFGS evaluation, and the length-scales found on a few hundred points
-transfer to the full set (see the measurement notes in the class docstring).
+Speed (2 shared cores, sklearn 1.9, 1,200 synthetic probes, ARD, 1 BLAS thread): searching the
+hyper-parameters on all points costs 32 s per GPR axis (1 restart) and 20 s per GPC axis without
+any restart (48 s with the white term), i.e. minutes for the paper's 2 x (GPR + GPC) with
+restarts. Instead they are searched on a random subsample of ``max_opt_points=400`` (GPR ~2 s,
+GPC ~3 s per axis with 1 restart) and the final models are refitted on all points with
+``optimizer=None``: whole ``fit`` 12.5 s (n_jobs=1), same held-out RMSE (0.48 mm both axes vs
+0.48/0.476 mm when searching on all points) and sign accuracy (0.996 vs 0.995). n_jobs=2 gave
+9.3 s on idle cores but 16.5 s when the cores were shared, so the default is 1. ARD beats an
+isotropic RBF by ~7 % RMSE (0.515/0.504 mm) at ~4x the search cost, so it stays the default.
+Loading (refit with fixed hyper-parameters; the GPC still runs its Laplace Newton iterations on
+all points) takes 1.9 s at 1,200 points; ``max_train_points`` caps the classifier's set.
 
 Persistence never uses pickle: ``save`` writes a plain ``.npz`` (floats, ints, JSON strings) and
 ``load`` reads it with ``allow_pickle=False`` and refits from the stored hyper-parameters.
@@ -33,6 +42,7 @@ import re
 import tempfile
 import warnings
 import zipfile
+import zlib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -45,6 +55,7 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.gaussian_process import GaussianProcessClassifier, GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, Kernel, WhiteKernel
 from sklearn.gaussian_process.kernels import ConstantKernel as C
+from threadpoolctl import threadpool_limits
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -163,7 +174,7 @@ def _kernel_structure(kernel: Kernel) -> dict[str, Any]:
 
 
 def _run_quietly(fn: Any, args: tuple, tag: str) -> tuple[Any, list[dict[str, Any]]]:
-    """Run ``fn(*args)`` recording ConvergenceWarnings (joblib workers would otherwise lose them)."""
+    """Run ``fn(*args)`` recording ConvergenceWarnings (joblib workers would lose them)."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ConvergenceWarning)
         out = fn(*args)
@@ -172,14 +183,23 @@ def _run_quietly(fn: Any, args: tuple, tag: str) -> tuple[Any, list[dict[str, An
         if issubclass(w.category, ConvergenceWarning):
             msg = str(w.message)
             reason = next(
-                (r for pre, pat, r in _EXPLAINED_WARNINGS
-                 if tag.startswith(pre) and pat.search(msg)),
+                (
+                    r
+                    for pre, pat, r in _EXPLAINED_WARNINGS
+                    if tag.startswith(pre) and pat.search(msg)
+                ),
                 None,
             )
             records.append({"model": tag, "message": msg, "reason": reason})
         else:  # not ours to judge: pass it on unchanged
-            records.append({"model": tag, "message": str(w.message), "reason": "__reraise__",
-                            "category": w.category})
+            records.append(
+                {
+                    "model": tag,
+                    "message": str(w.message),
+                    "reason": "__reraise__",
+                    "category": w.category,
+                }
+            )
     return out, records
 
 
@@ -210,7 +230,7 @@ def _final_gpc(kernel: Kernel, theta: np.ndarray, X: np.ndarray, y: np.ndarray):
     # log-marginal likelihood, once for the prediction temporaries. On a fresh estimator the first
     # run starts from f = 0 and warm_start lets the second start from its mode, so the result
     # still depends only on (theta, X, y) -- fit and load stay bit-identical -- at ~half the cost
-    # (measured 2.8 s -> 1.5 s per axis at 1,200 points).
+    # (measured 2.8 s -> 1.5 s per axis at 1,200 points, 2 BLAS threads).
     gpc = GaussianProcessClassifier(
         kernel=kernel.clone_with_theta(theta), optimizer=None, warm_start=True
     )
@@ -229,15 +249,20 @@ class MisalignmentModel(BaseEstimator):
     length_scale_bounds, amplitude_bounds, noise_level_bounds : (float, float)
         Bounds in standardised input / normalised target units for the regressor kernel.
     gpc_amplitude_bounds : (float, float)
-        Bounds of the classifier's latent amplitude; near-separable signs want large values.
+        Bounds of the classifier's latent variance. Near-separable signs push it to the upper
+        bound; the cap of 1e2 is deliberate (better held-out log-loss than 1e3 or 1e4).
     gpc_white_kernel : bool
-        Add the paper's WhiteKernel to the classifier too (it collapses to its lower bound).
+        Add the paper's WhiteKernel to the classifier too (it collapses; see module docstring).
     max_opt_points : int or None
         Hyper-parameters are searched on at most this many random points (None: all).
     max_train_points : int or None
         Cap on the classifier's final training set (prediction and load cost is O(n^3) in it).
     n_jobs : int
         Processes for the four independent GP fits (joblib semantics).
+    blas_threads : int or None
+        BLAS threads while fitting (None: library default). The matrices (<= 1,200^2) gain
+        nothing from threading and busy-waiting OpenBLAS threads collapse when the cores are
+        shared: fit at 1,200 points took 47-62 s with 2 BLAS threads vs 13.4 s with 1.
     random_state : int
         Seed for subsampling and optimiser restarts.
 
@@ -259,6 +284,7 @@ class MisalignmentModel(BaseEstimator):
         max_opt_points: int | None = 400,
         max_train_points: int | None = None,
         n_jobs: int = 1,
+        blas_threads: int | None = 1,
         random_state: int = 0,
     ) -> None:
         self.ard = ard
@@ -271,32 +297,45 @@ class MisalignmentModel(BaseEstimator):
         self.max_opt_points = max_opt_points
         self.max_train_points = max_train_points
         self.n_jobs = n_jobs
+        self.blas_threads = blas_threads
         self.random_state = random_state
 
     # ------------------------------------------------------------------ kernels
     def _check_params(self) -> None:
-        for name in ("length_scale_bounds", "amplitude_bounds", "noise_level_bounds",
-                     "gpc_amplitude_bounds"):
+        for name in (
+            "length_scale_bounds",
+            "amplitude_bounds",
+            "noise_level_bounds",
+            "gpc_amplitude_bounds",
+        ):
             _check_bounds(name, getattr(self, name))
-        if int(self.n_restarts_optimizer) != self.n_restarts_optimizer or \
-                self.n_restarts_optimizer < 0:
+        if (
+            int(self.n_restarts_optimizer) != self.n_restarts_optimizer
+            or self.n_restarts_optimizer < 0
+        ):
             raise ValueError("n_restarts_optimizer must be a non-negative integer")
         for name in ("max_opt_points", "max_train_points"):
             v = getattr(self, name)
             if v is not None and (int(v) != v or v < 10):
                 raise ValueError(f"{name} must be None or an integer >= 10; got {v!r}")
+        if self.blas_threads is not None and (
+            int(self.blas_threads) != self.blas_threads or self.blas_threads < 1
+        ):
+            raise ValueError(f"blas_threads must be None or >= 1; got {self.blas_threads!r}")
 
     def _length_scale_init(self) -> float | np.ndarray:
         return np.ones(N_WRENCH) if self.ard else 1.0
 
     def _gpr_kernel(self) -> Kernel:
         return C(1.0, _check_bounds("amplitude_bounds", self.amplitude_bounds)) * RBF(
-            self._length_scale_init(), _check_bounds("length_scale_bounds", self.length_scale_bounds)
+            self._length_scale_init(),
+            _check_bounds("length_scale_bounds", self.length_scale_bounds),
         ) + WhiteKernel(1e-2, _check_bounds("noise_level_bounds", self.noise_level_bounds))
 
     def _gpc_kernel(self) -> Kernel:
         k = C(1.0, _check_bounds("gpc_amplitude_bounds", self.gpc_amplitude_bounds)) * RBF(
-            self._length_scale_init(), _check_bounds("length_scale_bounds", self.length_scale_bounds)
+            self._length_scale_init(),
+            _check_bounds("length_scale_bounds", self.length_scale_bounds),
         )
         if self.gpc_white_kernel:
             k = k + WhiteKernel(1e-2, _check_bounds("noise_level_bounds", self.noise_level_bounds))
@@ -333,25 +372,44 @@ class MisalignmentModel(BaseEstimator):
         restarts = int(self.n_restarts_optimizer)
         for i, a in enumerate(AXES):
             sub = _subsample(rng, all_idx, self.max_opt_points)
-            jobs.append((f"gpr_{a}", _optimise_gpr, self._gpr_kernel(), Xs[sub], D[sub, i],
-                         restarts, int(seeds[2 * i])))
+            jobs.append(
+                (
+                    f"gpr_{a}",
+                    _optimise_gpr,
+                    self._gpr_kernel(),
+                    Xs[sub],
+                    D[sub, i],
+                    restarts,
+                    int(seeds[2 * i]),
+                )
+            )
         for i, a in enumerate(AXES):
             pos = _subsample(rng, np.arange(gpc_idx[i].size), self.max_opt_points)
             if np.unique(labels[i][pos]).size < 2:  # pathological imbalance: search on all
                 pos = np.arange(gpc_idx[i].size)
-            jobs.append((f"gpc_{a}", _optimise_gpc, self._gpc_kernel(), Xs[gpc_idx[i][pos]],
-                         labels[i][pos], restarts, int(seeds[2 * i + 1])))
+            jobs.append(
+                (
+                    f"gpc_{a}",
+                    _optimise_gpc,
+                    self._gpc_kernel(),
+                    Xs[gpc_idx[i][pos]],
+                    labels[i][pos],
+                    restarts,
+                    int(seeds[2 * i + 1]),
+                )
+            )
 
-        results = Parallel(n_jobs=self.n_jobs)(
-            delayed(_run_quietly)(f, tuple(args), tag) for tag, f, *args in jobs
-        )
+        with threadpool_limits(limits=self.blas_threads):
+            results = Parallel(n_jobs=self.n_jobs)(
+                delayed(_run_quietly)(f, tuple(args), tag) for tag, f, *args in jobs
+            )
         thetas = [np.asarray(t, dtype=np.float64) for t, _ in results]
         self.fit_warnings_ = self._handle_warnings([r for _, recs in results for r in recs])
 
         self.W_train_ = W.copy()
         self.D_train_ = D.copy()
         self.gpc_train_idx_ = gpc_idx
-        self._refit(thetas[: len(AXES)], thetas[len(AXES):])
+        self._refit(thetas[: len(AXES)], thetas[len(AXES) :])
         return self
 
     @staticmethod
@@ -362,8 +420,9 @@ class MisalignmentModel(BaseEstimator):
             if r["reason"] == "__reraise__":
                 warnings.warn(f"[{r['model']}] {r['message']}", r["category"], stacklevel=3)
             elif r["reason"] is None:
-                warnings.warn(f"[{r['model']}] unexplained: {r['message']}", ConvergenceWarning,
-                              stacklevel=3)
+                warnings.warn(
+                    f"[{r['model']}] unexplained: {r['message']}", ConvergenceWarning, stacklevel=3
+                )
                 kept.append(r)
             else:
                 kept.append(r)
@@ -381,16 +440,24 @@ class MisalignmentModel(BaseEstimator):
     def _refit(self, gpr_thetas: list[np.ndarray], gpc_thetas: list[np.ndarray]) -> None:
         """Final models on all stored data with fixed hyper-parameters (shared by fit and load)."""
         Xs = self._scale(self.W_train_)
-        tasks = [(_final_gpr, self._gpr_kernel(), gpr_thetas[i], Xs, self.D_train_[:, i])
-                 for i in range(len(AXES))]
-        tasks += [
-            (_final_gpc, self._gpc_kernel(), gpc_thetas[i], Xs[self.gpc_train_idx_[i]],
-             np.sign(self.D_train_[self.gpc_train_idx_[i], i]).astype(np.int64))
+        tasks = [
+            (_final_gpr, self._gpr_kernel(), gpr_thetas[i], Xs, self.D_train_[:, i])
             for i in range(len(AXES))
         ]
-        models = Parallel(n_jobs=self.n_jobs)(delayed(f)(*args) for f, *args in tasks)
+        tasks += [
+            (
+                _final_gpc,
+                self._gpc_kernel(),
+                gpc_thetas[i],
+                Xs[self.gpc_train_idx_[i]],
+                np.sign(self.D_train_[self.gpc_train_idx_[i], i]).astype(np.int64),
+            )
+            for i in range(len(AXES))
+        ]
+        with threadpool_limits(limits=self.blas_threads):
+            models = Parallel(n_jobs=self.n_jobs)(delayed(f)(*args) for f, *args in tasks)
         self.regressors_ = list(models[: len(AXES)])
-        self.classifiers_ = list(models[len(AXES):])
+        self.classifiers_ = list(models[len(AXES) :])
 
     # ----------------------------------------------------------------- predict
     def _check_fitted(self) -> None:
@@ -437,7 +504,8 @@ class MisalignmentModel(BaseEstimator):
             out[f"n_sign_{a}"] = float(counted.sum())
             out[f"sign_acc_{a}"] = (
                 float(np.mean(sign[counted, i] == np.sign(D[counted, i])))
-                if counted.any() else float("nan")
+                if counted.any()
+                else float("nan")
             )
             out[f"mean_std_{a}"] = float(np.mean(std[:, i]))
         return out
@@ -449,8 +517,14 @@ class MisalignmentModel(BaseEstimator):
         path = Path(path)
         meta_json = json.dumps(dict(metadata or {}), sort_keys=True, default=_json_default)
         kernels = {
-            **{f"gpr_{a}": _kernel_structure(g.kernel_) for a, g in zip(AXES, self.regressors_)},
-            **{f"gpc_{a}": _kernel_structure(g.kernel_) for a, g in zip(AXES, self.classifiers_)},
+            **{
+                f"gpr_{a}": _kernel_structure(g.kernel_)
+                for a, g in zip(AXES, self.regressors_, strict=True)
+            },
+            **{
+                f"gpc_{a}": _kernel_structure(g.kernel_)
+                for a, g in zip(AXES, self.classifiers_, strict=True)
+            },
             "versions": {"sklearn": sklearn.__version__, "numpy": np.__version__},
         }
         arrays: dict[str, np.ndarray] = {
@@ -464,9 +538,9 @@ class MisalignmentModel(BaseEstimator):
             "kernels_json": np.array(json.dumps(kernels, sort_keys=True)),
             "metadata_json": np.array(meta_json),
         }
-        for a, g in zip(AXES, self.regressors_):
+        for a, g in zip(AXES, self.regressors_, strict=True):
             arrays[f"gpr_theta_{a}"] = np.asarray(g.kernel_.theta, dtype=np.float64)
-        for i, (a, g) in enumerate(zip(AXES, self.classifiers_)):
+        for i, (a, g) in enumerate(zip(AXES, self.classifiers_, strict=True)):
             arrays[f"gpc_theta_{a}"] = np.asarray(g.kernel_.theta, dtype=np.float64)
             arrays[f"gpc_train_idx_{a}"] = np.asarray(self.gpc_train_idx_[i], dtype=np.int64)
         assert set(arrays) == set(_FILE_LAYOUT)
@@ -495,18 +569,22 @@ class MisalignmentModel(BaseEstimator):
         path: str | os.PathLike[str],
         expected_config_hash: str | None = None,
         force: bool = False,
+        n_jobs: int | None = None,
     ) -> MisalignmentModel:
         """Rebuild a saved model; refuses foreign, tampered or config-mismatched files.
 
         The GPs are refitted with ``optimizer=None`` from the stored hyper-parameters, which
         reproduces the saved model's predictions bit for bit (same library versions and BLAS).
+        ``n_jobs`` overrides the stored value (it does not change the result).
         """
         path = Path(path)
         arrs, metadata = _read_file(path)
         stored_hash = metadata.get("config_hash")
         if expected_config_hash is not None and stored_hash != expected_config_hash:
-            msg = (f"{path}: model was trained with config_hash={stored_hash!r}, expected "
-                   f"{expected_config_hash!r}; retrain or pass force=True")
+            msg = (
+                f"{path}: model was trained with config_hash={stored_hash!r}, expected "
+                f"{expected_config_hash!r}; retrain or pass force=True"
+            )
             if not force:
                 raise ConfigHashMismatchError(msg)
             warnings.warn(msg + " (force=True: loading anyway)", UserWarning, stacklevel=2)
@@ -523,6 +601,8 @@ class MisalignmentModel(BaseEstimator):
         for k, v in params.items():
             if k.endswith("_bounds") and isinstance(v, list):
                 params[k] = tuple(v)
+        if n_jobs is not None:
+            params["n_jobs"] = n_jobs
         model = cls(**params)
         try:
             model._check_params()
@@ -545,15 +625,18 @@ class MisalignmentModel(BaseEstimator):
 
         gpr_thetas, gpc_thetas, gpc_idx = [], [], []
         for i, a in enumerate(AXES):
-            for kind, kernel, store in (("gpr", model._gpr_kernel(), gpr_thetas),
-                                        ("gpc", model._gpc_kernel(), gpc_thetas)):
+            for kind, kernel, store in (
+                ("gpr", model._gpr_kernel(), gpr_thetas),
+                ("gpc", model._gpc_kernel(), gpc_thetas),
+            ):
                 theta = arrs[f"{kind}_theta_{a}"]
                 want = _kernel_structure(kernel)["hyperparameters"]
-                got = (kernels.get(f"{kind}_{a}", {}) if isinstance(kernels, dict) else {})
+                got = kernels.get(f"{kind}_{a}", {}) if isinstance(kernels, dict) else {}
                 if got.get("hyperparameters") != want or theta.shape != kernel.theta.shape:
                     raise ModelFileError(
                         f"{path}: stored {kind}_{a} kernel does not match the rebuilt kernel "
-                        f"{kernel!r}")
+                        f"{kernel!r}"
+                    )
                 store.append(theta.astype(np.float64))
             idx = arrs[f"gpc_train_idx_{a}"].astype(np.int64)
             if idx.size < 2 or idx.min() < 0 or idx.max() >= n or np.any(D[idx, i] == 0.0):
@@ -606,27 +689,33 @@ def _read_file(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         if missing or extra:
             raise ModelFileError(
                 f"{path}: unexpected file layout (missing keys {sorted(missing)}, "
-                f"unexpected keys {sorted(extra)})")
+                f"unexpected keys {sorted(extra)})"
+            )
         for key, (kind, ndim) in _FILE_LAYOUT.items():
             try:
                 arr = npz[key]
-            except ValueError as exc:  # object arrays need pickle: never allowed
-                raise ModelFileError(
-                    f"{path}: array {key!r} cannot be read without pickle (object dtype?); "
-                    f"refusing to load ({exc})") from exc
-            except (OSError, EOFError, zipfile.BadZipFile, KeyError) as exc:
+            except ValueError as exc:
+                if "pickle" in str(exc):  # object arrays need pickle: never allowed
+                    raise ModelFileError(
+                        f"{path}: array {key!r} cannot be read without pickle (object dtype); "
+                        "refusing to load it"
+                    ) from exc
+                raise ModelFileError(f"{path}: array {key!r} is corrupt ({exc})") from exc
+            except (OSError, EOFError, zipfile.BadZipFile, zlib.error, KeyError) as exc:
                 raise ModelFileError(f"{path}: array {key!r} is corrupt ({exc})") from exc
             if arr.dtype.kind != kind or arr.ndim != ndim:
                 raise ModelFileError(
                     f"{path}: array {key!r} has dtype {arr.dtype} / ndim {arr.ndim}, expected "
-                    f"kind {kind!r} / ndim {ndim}")
+                    f"kind {kind!r} / ndim {ndim}"
+                )
             arrs[key] = arr
     if str(arrs["format"][()]) != _FORMAT_TAG:
         raise ModelFileError(f"{path}: not a {_FORMAT_TAG} file (format={arrs['format'][()]!r})")
     version = int(arrs["schema_version"][()])
     if version != SCHEMA_VERSION:
         raise ModelFileError(
-            f"{path}: schema version {version} is not supported (this code reads {SCHEMA_VERSION})")
+            f"{path}: schema version {version} is not supported (this code reads {SCHEMA_VERSION})"
+        )
     metadata = _parse_json(arrs, "metadata_json", path)
     if not isinstance(metadata, dict):
         raise ModelFileError(f"{path}: metadata_json is not a JSON object")

@@ -73,6 +73,8 @@ class ContactConfig:
     solimp: tuple[float, float, float] = (0.95, 0.99, 0.0005)  # 1, 1, m: dmin, dmax, width
     impratio: float = 1.0  # 1, frictional-to-normal impedance ratio (elliptic cones)
     margin_m: float = 0.0  # m, contact detection margin
+    ccd_tolerance: float = 1e-10  # m, convex collider tolerance (1e-6 gave bogus deep contacts)
+    ccd_iterations: int = 200  # count, convex collider iteration cap
 
 
 @dataclass(frozen=True)
@@ -330,6 +332,8 @@ def validate(c: PegInHoleConfig) -> None:
              "0 < dmin <= dmax < 1 and width > 0")
     _require(ct.impratio >= 1, "contact.impratio", ct.impratio, ">= 1")
     _require(ct.margin_m >= 0, "contact.margin_m", ct.margin_m, ">= 0")
+    _require(ct.ccd_tolerance > 0, "contact.ccd_tolerance", ct.ccd_tolerance, "> 0")
+    _require(ct.ccd_iterations >= 1, "contact.ccd_iterations", ct.ccd_iterations, ">= 1")
     _require(s.force_noise_std_n >= 0, "sensor.force_noise_std_n", s.force_noise_std_n, ">= 0")
     _require(s.torque_noise_std_nm >= 0, "sensor.torque_noise_std_nm", s.torque_noise_std_nm,
              ">= 0")

@@ -153,6 +153,7 @@ class Prober:
         else:
             raise ValueError(f"controller must be 'gac' or 'stiffness', got {controller!r}")
         law.reset(self.commanded[:3])
+        self.law = law  # kept so a spiral search can continue the same controller
         self.monitor.reset()
         limit_s = cfg.probe.timeout_s if duration_s is None else duration_s
         ticks = max(1, round(limit_s / self.dt))
@@ -178,6 +179,57 @@ class Prober:
         return ProbeResult(wrench=quasi_static, converged=converged, inserted=inserted,
                            peak_force_n=peak, duration_s=self.physics.time_s - t0,
                            trace=trace.arrays() if trace is not None else None)
+
+
+    def spiral(self, rng: np.random.Generator, pitch_m: float, speed_m_per_s: float,
+               max_radius_m: float, timeout_s: float) -> ProbeResult:
+        """Spiral search, the industrial baseline: after a GAC probe has settled on the
+        surface, slide the commanded position along an Archimedean spiral r = pitch·θ/2π
+        around the contact point at constant path speed, the GAC still holding the contact
+        force, until the peg drops in, the spiral passes `max_radius_m`, the commanded position
+        is further than `episode.divergence_limit_m` from the true hole, or `timeout_s`.
+
+        Once the peg tip has dropped below the surface by a quarter of the insertion depth
+        the lateral motion stops and the GAC finishes the descent.
+        """
+        if pitch_m <= 0 or speed_m_per_s <= 0 or max_radius_m <= 0:
+            raise ValueError("pitch, speed and max radius must be > 0")
+        start_time = self.physics.time_s
+        first = self.probe(rng)
+        if first.inserted or not first.converged:
+            return first
+        law = self.law
+        step = np.array([0.0, 0.0, -self.config.gac.approach_speed_m_per_s * self.dt])
+        centre = self.commanded[:2].copy()
+        b = pitch_m / (2 * np.pi)
+        theta = 0.0
+        peak = first.peak_force_n
+        dropping_z = 0.25 * self.insertion_z
+        divergence_limit = self.config.episode.divergence_limit_m
+        wrench = first.wrench
+        sliding, inserted = True, False
+        for _ in range(max(1, round(timeout_s / self.dt))):
+            if sliding:
+                radius = b * theta
+                theta += speed_m_per_s * self.dt / np.hypot(radius, b)
+                radius = b * theta
+                self.commanded[:2] = centre + radius * np.array([np.cos(theta), np.sin(theta)])
+                if radius > max_radius_m or np.linalg.norm(
+                        self.commanded[:2] - self.physics.hole_xy()) > divergence_limit:
+                    break
+            self.commanded[:3] = np.r_[self.commanded[:2], law.update(step, wrench[:3])[2]]
+            law.commanded_[:2] = self.commanded[:2]
+            self.physics.command(self.commanded)
+            self.physics.tick()
+            wrench = self.read(rng)
+            peak = max(peak, float(np.linalg.norm(wrench[:3])))
+            tip = self.physics.peg_tip_z()
+            sliding = sliding and tip > dropping_z
+            if tip <= self.insertion_z:
+                inserted = True
+                break
+        return ProbeResult(wrench=wrench, converged=first.converged, inserted=inserted,
+                           peak_force_n=peak, duration_s=self.physics.time_s - start_time)
 
 
 class _Trace:

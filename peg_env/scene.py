@@ -89,7 +89,8 @@ def build_mjcf(config: PegInHoleConfig) -> str:
 <mujoco model="peg_in_hole">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{w.timestep_s:.9g}" integrator="implicitfast" cone="elliptic"
-          impratio="{ct.impratio:.6g}" gravity="0 0 -9.81"/>
+          impratio="{ct.impratio:.6g}" gravity="0 0 -9.81"
+          ccd_tolerance="{ct.ccd_tolerance:.6g}" ccd_iterations="{ct.ccd_iterations}"/>
   <visual><global offwidth="640" offheight="480"/></visual>
   <statistic center="0 0 0.02" extent="{cam_dist:.4g}"/>
   <asset>

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import zipfile
 from pathlib import Path
 
@@ -112,12 +111,32 @@ def test_save_load_roundtrip_identical(model, saved, data) -> None:
     loaded = MisalignmentModel.load(saved, expected_config_hash="abc123")
     for fn in ("predict_sign", "predict_sign_proba"):
         assert np.array_equal(getattr(model, fn)(Wt), getattr(loaded, fn)(Wt)), fn
-    for a, b in zip(model.predict_offset(Wt, True), loaded.predict_offset(Wt, True)):
+    for a, b in zip(model.predict_offset(Wt, True), loaded.predict_offset(Wt, True), strict=True):
         assert np.array_equal(a, b)
     assert loaded.metadata_["dataset"] == {"n": N_TRAIN}
     assert MisalignmentModel.read_metadata(saved)["config_hash"] == "abc123"
     assert loaded.get_params() == model.get_params()
     assert [p.name for p in saved.parent.iterdir()] == ["model.npz"]  # no temp file left
+
+
+def test_white_kernel_in_classifier_is_redundant(model, data) -> None:
+    """The paper's WhiteKernel in the GPC changes nothing measurable: that is why it is off."""
+    W, D, Wt, _ = data
+    white = MisalignmentModel(gpc_white_kernel=True, **FAST).fit(W, D)
+    assert all("WhiteKernel" in repr(g.kernel_) for g in white.classifiers_)
+    assert np.array_equal(white.predict_sign(Wt), model.predict_sign(Wt))
+    assert np.abs(white.predict_sign_proba(Wt) - model.predict_sign_proba(Wt)).max() < 0.01
+
+
+def test_isotropic_subsampled_roundtrip(data, tmp_path) -> None:
+    W, D, Wt, _ = data
+    m = MisalignmentModel(ard=False, max_opt_points=50, max_train_points=70, **FAST).fit(W, D)
+    assert all(idx.size == 70 for idx in m.gpc_train_idx_)
+    assert all(g.base_estimator_.X_train_.shape == (70, 6) for g in m.classifiers_)
+    loaded = MisalignmentModel.load(m.save(tmp_path / "iso.npz", {}), n_jobs=2)
+    assert loaded.n_jobs == 2 and loaded.ard is False
+    assert np.array_equal(m.predict_sign_proba(Wt), loaded.predict_sign_proba(Wt))
+    assert np.array_equal(m.predict_offset(Wt), loaded.predict_offset(Wt))
 
 
 def test_config_hash_mismatch(saved) -> None:

@@ -1,0 +1,162 @@
+"""Insertion policies for PegInHole-v0, all behind one small interface.
+
+A policy maps the probe's quasi-static wrench to the next lateral correction (m):
+`reset()` at the start of an episode, `act(obs, info) -> action`. Only the first six
+observation entries (the wrench) are used, so the policies work with or without
+`observe_correction`. `info` is passed for policies that track their own history; none of these
+read the privileged `info["offset"]`.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .gp import MisalignmentModel
+
+
+class Policy(Protocol):
+    name: str
+
+    def reset(self) -> None: ...
+
+    def act(self, obs: NDArray[np.float32], info: dict[str, Any]) -> NDArray[np.float64]: ...
+
+
+class LfDPolicy:
+    """The paper's "LfD" baseline: trust the DMP's goal, never correct."""
+
+    name = "lfd"
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, obs: NDArray[np.float32], info: dict[str, Any]) -> NDArray[np.float64]:
+        return np.zeros(2)
+
+
+class GPSignPolicy:
+    """The paper's LfD+SL controller: per axis, a unit step against the classifier's sign.
+
+    The first action is (0, 0): probe at the estimate. After each probe the GP classifier
+    predicts the sign of the offset on x and y and the policy moves `step_m` (paper: 2 mm) the
+    other way. With `adaptive=True` (the paper: the step "can be adaptively changed based on the
+    successive steps") an axis's step halves whenever its predicted sign flips, so the peg
+    closes in on the hole instead of hopping across it; `min_step_m` bounds the halving.
+    """
+
+    name = "gp-sign"
+
+    def __init__(self, model: MisalignmentModel, step_m: float = 0.002, adaptive: bool = True,
+                 min_step_m: float = 0.00025) -> None:
+        if step_m <= 0 or min_step_m <= 0:
+            raise ValueError("step_m and min_step_m must be > 0")
+        self.model = model
+        self.step_m = step_m
+        self.adaptive = adaptive
+        self.min_step_m = min_step_m
+        self.reset()
+
+    def reset(self) -> None:
+        self._started = False
+        self._steps = np.full(2, self.step_m)
+        self._last_sign = np.zeros(2)
+
+    def act(self, obs: NDArray[np.float32], info: dict[str, Any]) -> NDArray[np.float64]:
+        if not self._started:
+            self._started = True
+            return np.zeros(2)
+        sign = self.model.predict_sign(np.asarray(obs[:6], dtype=float)[None])[0]
+        if self.adaptive:
+            flipped = (self._last_sign != 0) & (sign != self._last_sign)
+            self._steps = np.where(flipped, np.maximum(self._steps / 2, self.min_step_m),
+                                   self._steps)
+        self._last_sign = sign.astype(float)
+        return -sign * self._steps
+
+
+class GPRegressionPolicy:
+    """Ours: move by the regressors' predicted offset, falling back to sign steps when unsure.
+
+    The correction is -mean, shrunk by `gain` and clipped to `max_step_m`. Where the predictive
+    standard deviation on an axis exceeds `max_std_m` the regressor is not trusted there and the
+    policy takes a classifier sign step of `fallback_step_m` instead.
+    """
+
+    name = "gp-regression"
+
+    def __init__(self, model: MisalignmentModel, gain: float = 1.0, max_step_m: float = 0.01,
+                 max_std_m: float = 0.002, fallback_step_m: float = 0.002) -> None:
+        if not 0 < gain <= 1.5 or max_step_m <= 0 or max_std_m <= 0 or fallback_step_m <= 0:
+            raise ValueError("gain must lie in (0, 1.5]; step and std bounds must be > 0")
+        self.model = model
+        self.gain = gain
+        self.max_step_m = max_step_m
+        self.max_std_m = max_std_m
+        self.fallback_step_m = fallback_step_m
+        self.reset()
+
+    def reset(self) -> None:
+        self._started = False
+
+    def act(self, obs: NDArray[np.float32], info: dict[str, Any]) -> NDArray[np.float64]:
+        if not self._started:
+            self._started = True
+            return np.zeros(2)
+        wrench = np.asarray(obs[:6], dtype=float)[None]
+        mean, std = self.model.predict_offset(wrench, return_std=True)
+        correction = np.clip(-self.gain * mean[0], -self.max_step_m, self.max_step_m)
+        unsure = std[0] > self.max_std_m
+        if unsure.any():
+            sign = self.model.predict_sign(wrench)[0]
+            correction = np.where(unsure, -sign * self.fallback_step_m, correction)
+        return correction
+
+
+class SpiralSearchPolicy:
+    """The industrial baseline: slide over the surface along an Archimedean spiral under the
+    GAC until the peg drops in (continuous contact motion, see `Prober.spiral`).
+
+    It does not fit the probe-per-step interface, so it runs its own episode loop over the same
+    env physics; compare it with the others in simulated time to insertion, not in probes.
+    """
+
+    name = "spiral"
+
+    def __init__(self, pitch_m: float = 0.0009, speed_m_per_s: float = 0.01,
+                 max_radius_m: float = 0.015, timeout_s: float = 120.0) -> None:
+        if not 0 < pitch_m or speed_m_per_s <= 0 or max_radius_m <= 0 or timeout_s <= 0:
+            raise ValueError("pitch, speed, max radius and timeout must be > 0")
+        self.pitch_m = pitch_m
+        self.max_radius_m = max_radius_m
+        self.speed_m_per_s = speed_m_per_s
+        self.timeout_s = timeout_s
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, obs: NDArray[np.float32], info: dict[str, Any]) -> NDArray[np.float64]:
+        raise TypeError("SpiralSearchPolicy runs whole episodes: use run_episode(env, obs, info)")
+
+    def run_episode(self, env: Any, obs: NDArray[np.float32],
+                    info: dict[str, Any]) -> dict[str, Any]:
+        """Probe at the estimate, then spiral out; return the episode's final info."""
+        from peg_env.physics import SimulationUnstable
+
+        unwrapped = env.unwrapped
+        try:
+            result = unwrapped.prober.spiral(unwrapped.np_random, self.pitch_m,
+                                             self.speed_m_per_s, self.max_radius_m,
+                                             self.timeout_s)
+            failure = None if result.inserted else (
+                "diverged" if result.duration_s < self.timeout_s else "timeout")
+            inserted, peak = result.inserted, result.peak_force_n
+        except SimulationUnstable:
+            inserted, peak, failure = False, 0.0, "unstable"
+        info = dict(info)
+        info.update(inserted=inserted, probes=1, peak_force=peak, failure=failure,
+                    sim_time=unwrapped.physics.time_s,
+                    offset=unwrapped.prober.commanded[:2] - info["hole_xy"])
+        return info
