@@ -186,5 +186,100 @@ def collect_command(
     typer.echo(f"wrote {path}: {n} probes in {time.perf_counter() - start:.1f} s")
 
 
+@app.command()
+def train(
+    data: Annotated[Path, typer.Option(help="Dataset from `pih collect`.", exists=True,
+                                       dir_okay=False)] = Path("runs/probes.npz"),
+    out: Annotated[Path, typer.Option(help="Model file to write (.npz, no pickle).")] = Path(
+        "runs/model.npz"),
+    test_fraction: Annotated[float, typer.Option(
+        help="Share of contact probes held out for the reported metrics.")] = 0.25,
+    seed: Annotated[int, typer.Option(help="Seed of the split and the optimiser.")] = 0,
+) -> None:
+    """Fit per-axis GP regressors (offset) and classifiers (sign) on the contact wrench.
+
+    Prints the held-out RMSE (mm) and sign accuracy per axis and stores them with the model.
+    """
+    from learners.collect import DatasetError, load_dataset
+    from learners.train import save_trained, train_model
+
+    try:
+        dataset = load_dataset(data)
+    except DatasetError as exc:
+        raise typer.BadParameter(str(exc)) from exc
+    typer.echo(f"training on {data} ({len(dataset)} probes, {int(dataset.contact_mask.sum())} "
+               "in contact) ...")
+    model, metrics = train_model(dataset, test_fraction=test_fraction, seed=seed)
+    path = save_trained(model, metrics, dataset, out)
+    for axis in ("x", "y"):
+        typer.echo(f"{axis}: RMSE {metrics[f'rmse_{axis}'] * 1e3:.3f} mm, sign accuracy "
+                   f"{metrics[f'sign_acc_{axis}']:.3f} (held-out n={metrics['n_test']})")
+    typer.echo(f"fit {metrics['fit_time_s']:.1f} s; wrote {path}")
+
+
+@app.command("evaluate")
+def evaluate_command(
+    policy: Annotated[list[str], typer.Option(
+        help="Policy: lfd, gp-sign (the paper's LfD+SL), gp-regression (ours), spiral. "
+             "Repeatable.")],
+    protocol: Annotated[str, typer.Option(
+        help="known-location (error U[-R,R]^2 at the nominal hole) or moving-hole (hole in a "
+             "12x10 cm region, biased camera estimate).")] = "known-location",
+    episodes: Annotated[int | None, typer.Option(
+        min=1, help="Episodes (default: the protocol's, 80 or 50 as in the paper).")] = None,
+    model: Annotated[Path | None, typer.Option(
+        help="Model from `pih train` (needed by the GP policies).")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the episode list (same for all policies).")]
+    = 0,
+    results: Annotated[Path, typer.Option(help="Folder for the JSON and Markdown tables.")]
+    = Path("results"),
+    protocols: Annotated[Path | None, typer.Option(
+        help="Protocol error models (YAML); default configs/protocols.yaml values.")] = None,
+    config: ConfigOption = None,
+    set_: SetOption = None,
+) -> None:
+    """Run policies on a protocol; print a table and write JSON + Markdown into RESULTS."""
+    from tqdm import tqdm
+
+    from learners.evaluate import ProtocolConfig, evaluate, markdown_table, summarize
+    from learners.evaluate import write_results as write
+    from learners.gp import MisalignmentModel, ModelFileError
+    from learners.policies import make_policy
+    from peg_env.env import PegInHoleEnv
+
+    resolved = _config(config, set_)
+    protocol_config = ProtocolConfig.from_yaml(protocols) if protocols else ProtocolConfig()
+    n = episodes or (protocol_config.known_location_episodes if protocol == "known-location"
+                     else protocol_config.moving_hole_episodes)
+    loaded = None
+    if model is not None:
+        try:
+            loaded = MisalignmentModel.load(model, expected_config_hash=resolved.config_hash())
+        except ModelFileError as exc:
+            raise typer.BadParameter(str(exc)) from exc
+    summaries, records = [], []
+    for name in policy:
+        try:
+            chosen = make_policy(name, loaded)
+        except ValueError as exc:
+            raise typer.BadParameter(str(exc)) from exc
+        bar = tqdm(total=n, desc=f"{protocol}/{name}", unit="episode")
+        try:
+            got = evaluate(lambda: PegInHoleEnv(resolved), chosen, protocol, n, seed,
+                           protocol_config, progress=lambda d, t: bar.update(d - bar.n))
+        except ValueError as exc:
+            raise typer.BadParameter(str(exc)) from exc
+        finally:
+            bar.close()
+        records += got
+        summaries.append(summarize(got))
+    typer.echo(markdown_table(summaries))
+    stem = f"eval_{protocol}_{'+'.join(policy)}"
+    write(summaries, records, results / f"{stem}.json", results / f"{stem}.md",
+          header=f"Command: pih evaluate {' '.join('--policy ' + p for p in policy)} "
+                 f"--protocol {protocol} --episodes {n} --seed {seed}\n\n")
+    typer.echo(f"wrote {results / stem}.json and .md")
+
+
 if __name__ == "__main__":
     app()

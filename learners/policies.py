@@ -37,6 +37,32 @@ class LfDPolicy:
         return np.zeros(2)
 
 
+class SignSteps:
+    """Per-axis unit steps against a predicted sign, halved on an axis whenever its predicted
+    sign flips (the peg has crossed the hole on that axis), down to `min_step_m`."""
+
+    def __init__(self, step_m: float, adaptive: bool, min_step_m: float) -> None:
+        if step_m <= 0 or min_step_m <= 0:
+            raise ValueError("step_m and min_step_m must be > 0")
+        self.step_m, self.adaptive, self.min_step_m = step_m, adaptive, min_step_m
+        self.reset()
+
+    def reset(self) -> None:
+        self.steps = np.full(2, self.step_m)
+        self.last_sign = np.zeros(2)
+
+    def __call__(self, sign: NDArray[np.int64], axes: NDArray[np.bool_] | None = None
+                 ) -> NDArray[np.float64]:
+        """Correction for the axes selected (all by default); others get 0 and keep state."""
+        axes = np.ones(2, bool) if axes is None else axes
+        if self.adaptive:
+            flipped = axes & (self.last_sign != 0) & (sign != self.last_sign)
+            self.steps = np.where(flipped, np.maximum(self.steps / 2, self.min_step_m),
+                                  self.steps)
+        self.last_sign = np.where(axes, sign, self.last_sign)
+        return np.where(axes, -sign * self.steps, 0.0)
+
+
 class GPSignPolicy:
     """The paper's LfD+SL controller: per axis, a unit step against the classifier's sign.
 
@@ -51,30 +77,22 @@ class GPSignPolicy:
 
     def __init__(self, model: MisalignmentModel, step_m: float = 0.002, adaptive: bool = True,
                  min_step_m: float = 0.00025) -> None:
-        if step_m <= 0 or min_step_m <= 0:
-            raise ValueError("step_m and min_step_m must be > 0")
         self.model = model
         self.step_m = step_m
         self.adaptive = adaptive
         self.min_step_m = min_step_m
+        self._steps = SignSteps(step_m, adaptive, min_step_m)
         self.reset()
 
     def reset(self) -> None:
         self._started = False
-        self._steps = np.full(2, self.step_m)
-        self._last_sign = np.zeros(2)
+        self._steps.reset()
 
     def act(self, obs: NDArray[np.float32], info: dict[str, Any]) -> NDArray[np.float64]:
         if not self._started:
             self._started = True
             return np.zeros(2)
-        sign = self.model.predict_sign(np.asarray(obs[:6], dtype=float)[None])[0]
-        if self.adaptive:
-            flipped = (self._last_sign != 0) & (sign != self._last_sign)
-            self._steps = np.where(flipped, np.maximum(self._steps / 2, self.min_step_m),
-                                   self._steps)
-        self._last_sign = sign.astype(float)
-        return -sign * self._steps
+        return self._steps(self.model.predict_sign(np.asarray(obs[:6], dtype=float)[None])[0])
 
 
 class GPRegressionPolicy:
@@ -82,7 +100,9 @@ class GPRegressionPolicy:
 
     The correction is -mean, shrunk by `gain` and clipped to `max_step_m`. Where the predictive
     standard deviation on an axis exceeds `max_std_m` the regressor is not trusted there and the
-    policy takes a classifier sign step of `fallback_step_m` instead.
+    policy takes a classifier sign step instead, starting at `fallback_step_m` and halving when
+    that axis's sign flips (near the hole, where no training probe rests on the rim, the
+    regressor is unsure and fixed sign steps would hop across the hole forever).
     """
 
     name = "gp-regression"
@@ -96,10 +116,12 @@ class GPRegressionPolicy:
         self.max_step_m = max_step_m
         self.max_std_m = max_std_m
         self.fallback_step_m = fallback_step_m
+        self._fallback = SignSteps(fallback_step_m, True, 0.00025)
         self.reset()
 
     def reset(self) -> None:
         self._started = False
+        self._fallback.reset()
 
     def act(self, obs: NDArray[np.float32], info: dict[str, Any]) -> NDArray[np.float64]:
         if not self._started:
@@ -110,8 +132,8 @@ class GPRegressionPolicy:
         correction = np.clip(-self.gain * mean[0], -self.max_step_m, self.max_step_m)
         unsure = std[0] > self.max_std_m
         if unsure.any():
-            sign = self.model.predict_sign(wrench)[0]
-            correction = np.where(unsure, -sign * self.fallback_step_m, correction)
+            fallback = self._fallback(self.model.predict_sign(wrench)[0], unsure)
+            correction = np.where(unsure, fallback, correction)
         return correction
 
 
@@ -160,3 +182,19 @@ class SpiralSearchPolicy:
                     sim_time=unwrapped.physics.time_s,
                     offset=unwrapped.prober.commanded[:2] - info["hole_xy"])
         return info
+
+
+POLICY_NAMES = ("lfd", "gp-sign", "gp-regression", "spiral")
+
+
+def make_policy(name: str, model: MisalignmentModel | None = None) -> Any:
+    """Build a policy by its CLI name; the GP policies need a fitted model."""
+    if name == "lfd":
+        return LfDPolicy()
+    if name == "spiral":
+        return SpiralSearchPolicy()
+    if name in ("gp-sign", "gp-regression"):
+        if model is None:
+            raise ValueError(f"policy {name!r} needs a trained model (pih train)")
+        return GPSignPolicy(model) if name == "gp-sign" else GPRegressionPolicy(model)
+    raise ValueError(f"unknown policy {name!r}; expected one of {POLICY_NAMES}")

@@ -1,0 +1,53 @@
+"""`pih train`: fit the GP misalignment models on a collected dataset, with held-out metrics.
+
+Only probes that ended at rest on the surface (converged, not inserted) are used: a probe that
+inserts ends the episode and never reaches a policy, so its (contact-free) wrench is not an
+input the models will see.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .collect import Dataset
+from .gp import MisalignmentModel
+
+
+def split_indices(n: int, test_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    if not 0 < test_fraction < 1:
+        raise ValueError(f"test_fraction must lie in (0, 1), got {test_fraction}")
+    order = np.random.default_rng(seed).permutation(n)
+    n_test = max(1, int(round(test_fraction * n)))
+    return np.sort(order[n_test:]), np.sort(order[:n_test])
+
+
+def train_model(dataset: Dataset, test_fraction: float = 0.25, seed: int = 0,
+                **model_params: Any) -> tuple[MisalignmentModel, dict[str, Any]]:
+    """Fit on a random (1 - test_fraction) of the contact probes; metrics on the rest."""
+    mask = dataset.contact_mask
+    W, D = dataset.wrench[mask], dataset.offset[mask]
+    if len(W) < 20:
+        raise ValueError(f"only {len(W)} contact probes in the dataset; need at least 20")
+    train, test = split_indices(len(W), test_fraction, seed)
+    model = MisalignmentModel(random_state=seed, **model_params)
+    start = time.perf_counter()
+    model.fit(W[train], D[train])
+    fit_s = time.perf_counter() - start
+    metrics = model.evaluate(W[test], D[test])
+    metrics.update(n_train=int(len(train)), n_test=int(len(test)), fit_time_s=fit_s,
+                   n_excluded_inserted=int(np.sum(dataset.inserted)),
+                   n_excluded_unconverged=int(np.sum(~dataset.converged & ~dataset.inserted)))
+    return model, metrics
+
+
+def save_trained(model: MisalignmentModel, metrics: dict[str, Any], dataset: Dataset,
+                 path: str | Path) -> Path:
+    meta = {"config_hash": dataset.meta["config_hash"], "config": dataset.meta["config"],
+            "dataset": {k: dataset.meta[k] for k in ("seed", "n_probes", "created",
+                                                     "plan_fingerprint")},
+            "held_out_metrics": metrics}
+    return model.save(path, metadata=meta)
