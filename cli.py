@@ -266,7 +266,7 @@ def evaluate_command(
         bar = tqdm(total=n, desc=f"{protocol}/{name}", unit="episode")
         try:
             got = evaluate(lambda: PegInHoleEnv(resolved), chosen, protocol, n, seed,
-                           protocol_config, progress=lambda d, t: bar.update(d - bar.n))
+                           protocol_config, progress=lambda d, t, b=bar: b.update(d - b.n))
         except ValueError as exc:
             raise typer.BadParameter(str(exc)) from exc
         finally:
