@@ -281,5 +281,40 @@ def evaluate_command(
     typer.echo(f"wrote {results / stem}.json and .md")
 
 
+@app.command()
+def reproduce(
+    quick: Annotated[bool, typer.Option(
+        help="Small sizes (under 5 minutes), written to results/quick/ unless --results.")]
+    = False,
+    results: Annotated[Path | None, typer.Option(
+        help="Folder to rewrite (default: results/, or results/quick/ with --quick).")] = None,
+    work: Annotated[Path, typer.Option(help="Folder for datasets and models.")] = Path("runs"),
+    seed: Annotated[int, typer.Option(help="Master seed of every stage.")] = 0,
+    workers: Annotated[int | None, typer.Option(help="Collection worker processes.")] = None,
+    resume: Annotated[bool, typer.Option(
+        help="Reuse finished datasets in WORK and resume interrupted collections.")] = False,
+) -> None:
+    """Run the whole pipeline from scratch: demo, collect, train, sweep, RMSE study, both
+    protocols for every policy, sensor-noise rerun; rewrite the results folder and its
+    README (our numbers beside the paper's)."""
+    from tqdm import tqdm
+
+    from learners.reproduce import ReproduceSizes
+    from learners.reproduce import reproduce as run
+
+    sizes = ReproduceSizes.quick() if quick else ReproduceSizes()
+    target = results or (Path("results/quick") if quick else Path("results"))
+    bars: dict[str, Any] = {}
+
+    def progress(name: str, done: int, total: int) -> None:
+        bar = bars.setdefault(name, tqdm(total=total, desc=name[:40], leave=False))
+        bar.update(done - bar.n)
+        if done >= total:
+            bar.close()
+
+    run(target, work / ("quick" if quick else "full"), sizes, seed=seed, workers=workers,
+        resume=resume, log=typer.echo, progress=progress)
+
+
 if __name__ == "__main__":
     app()

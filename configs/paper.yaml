@@ -40,6 +40,7 @@ probe:
   force_tolerance_n: 0.01  # N, max drift of each force's half-window mean
   torque_tolerance_nm: 0.0002  # N·m, max drift of each moment's half-window mean
   min_contact_force_n: 0.5  # N, |Fz| needed before a probe can count as converged
+  settle_time_constants: 5.0  # 1, GAC time constants in contact before convergence
   timeout_s: 30.0  # s, time cap of one probe (the paper recorded 30 s)
   move_speed_m_per_s: 0.05  # m/s, speed of retract and lateral repositioning moves
   settle_time_s: 0.05  # s, dwell after a repositioning move before probing

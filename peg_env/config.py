@@ -106,6 +106,7 @@ class ProbeConfig:
     force_tolerance_n: float = 0.01  # N, max drift of each force's half-window mean
     torque_tolerance_nm: float = 0.0002  # N·m, max drift of each moment's half-window mean
     min_contact_force_n: float = 0.5  # N, |Fz| needed before a probe can count as converged
+    settle_time_constants: float = 5.0  # 1, GAC time constants in contact before convergence
     timeout_s: float = 30.0  # s, time cap of one probe (the paper recorded 30 s)
     move_speed_m_per_s: float = 0.05  # m/s, speed of retract and lateral repositioning moves
     settle_time_s: float = 0.05  # s, dwell after a repositioning move before probing
@@ -350,6 +351,8 @@ def validate(c: PegInHoleConfig) -> None:
     _require(p.force_tolerance_n > 0, "probe.force_tolerance_n", p.force_tolerance_n, "> 0")
     _require(p.torque_tolerance_nm > 0, "probe.torque_tolerance_nm", p.torque_tolerance_nm, "> 0")
     _require(p.min_contact_force_n > 0, "probe.min_contact_force_n", p.min_contact_force_n, "> 0")
+    _require(p.settle_time_constants >= 0, "probe.settle_time_constants",
+             p.settle_time_constants, ">= 0")
     _require(p.timeout_s > p.convergence_window_s, "probe.timeout_s", p.timeout_s,
              "> probe.convergence_window_s")
     _require(p.move_speed_m_per_s > 0, "probe.move_speed_m_per_s", p.move_speed_m_per_s, "> 0")

@@ -2,7 +2,9 @@
 
 A probe descends along the insertion axis (-z) with constant reference velocity under the GAC
 (paper Eq. 1) until the tared wrench is quasi-steady, the peg is inserted, or a time cap is hit.
-Quasi-steady means: in contact (|Fz| above a threshold) and, over the last
+Quasi-steady means: in contact (|Fz| above a threshold) for at least `settle_time_constants`
+GAC time constants (1-γ)/(K_a K_z) (so sensor noise cannot fake an early convergence), and, over
+the last
 `convergence_window_s`, the mean wrench of the newer half of the window differs from the older
 half's by at most `force_tolerance_n` per force and `torque_tolerance_nm` per moment component.
 The probe then reports the window's mean wrench. Because the GAC approaches its fixed point
@@ -46,15 +48,18 @@ class ConvergenceMonitor:
     """
 
     def __init__(self, window_samples: int, force_tol_n: float, torque_tol_nm: float,
-                 min_contact_force_n: float) -> None:
+                 min_contact_force_n: float, min_contact_samples: int = 0) -> None:
         self.half = max(2, window_samples // 2)
         self.buffer = np.zeros((2 * self.half, 6))
         self.tolerance = np.array([force_tol_n] * 3 + [torque_tol_nm] * 3)
         self.min_contact_force_n = min_contact_force_n
+        self.min_contact_samples = min_contact_samples
         self.count = 0
+        self.contact_samples = 0
 
     def reset(self) -> None:
         self.count = 0
+        self.contact_samples = 0
 
     @property
     def full(self) -> bool:
@@ -72,12 +77,32 @@ class ConvergenceMonitor:
         """Add one sample; True once the window is full, in contact and settled."""
         self.buffer[self.count % self.buffer.shape[0]] = wrench
         self.count += 1
-        if not self.full:
+        if self.contact_samples or abs(wrench[2]) >= self.min_contact_force_n:
+            self.contact_samples += 1
+        if not self.full or self.contact_samples < self.min_contact_samples:
             return False
         older, newer = self._halves()
         if abs(newer[2]) < self.min_contact_force_n:
             return False
         return bool(np.all(np.abs(newer - older) <= self.tolerance))
+
+
+def gac_time_constant_s(config: PegInHoleConfig) -> float:
+    """Time constant of the blocked GAC loop on the approach axis, (1-γ)/(K_a K_z): the
+    force's approach to v(1-γ)/K_a is exponential with it, whatever the velocity."""
+    gac = config.gac
+    return (1.0 - gac.gamma) / (gac.accommodation_gain_m_per_n_s
+                                * config.wrist.stiffness_n_per_m[2])
+
+
+def noise_aware_tolerances(config: PegInHoleConfig, window: int) -> tuple[float, float]:
+    """Drift tolerances, raised to three standard errors of a half-window mean difference when
+    the sensor is noisy: with white noise of std σ on each sample, the difference of two means
+    of n/2 samples has std σ·sqrt(4/n), and a fixed tighter bound would never be met."""
+    p, s = config.probe, config.sensor
+    factor = 3.0 * np.sqrt(4.0 / window)
+    return (max(p.force_tolerance_n, factor * s.force_noise_std_n),
+            max(p.torque_tolerance_nm, factor * s.torque_noise_std_nm))
 
 
 class Prober:
@@ -93,8 +118,10 @@ class Prober:
         self.gac_gain = np.array([gain, gain, gain] if gac.all_axes else [0.0, 0.0, gain])
         p = config.probe
         window = max(5, round(p.convergence_window_s / self.dt))
-        self.monitor = ConvergenceMonitor(window, p.force_tolerance_n, p.torque_tolerance_nm,
-                                          p.min_contact_force_n)
+        force_tol, torque_tol = noise_aware_tolerances(config, window)
+        settle = p.settle_time_constants * gac_time_constant_s(config) / self.dt
+        self.monitor = ConvergenceMonitor(window, force_tol, torque_tol, p.min_contact_force_n,
+                                          int(np.ceil(settle)))
         self.insertion_z = -config.episode.insertion_depth_m
         self.commanded = np.zeros(6)
 

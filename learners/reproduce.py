@@ -1,0 +1,291 @@
+"""`pih reproduce`: the whole pipeline from scratch, rewriting a results folder.
+
+demo -> GAC figure -> collect -> train -> wrench sweep -> RMSE study -> both protocols for every
+policy -> sensor-noise rerun -> results/README.md. Intermediate files go to `<work>/`; each stage
+writes its outputs atomically, so an interrupted run loses at most the stage it was in, and
+`resume=True` skips stages whose outputs are already there (collections resume chunk-wise).
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from peg_env.config import PegInHoleConfig, build_config
+
+from . import figures
+from .analysis import rmse_vs_misalignment, wrench_sweep
+from .collect import collect, load_dataset, uniform_plan
+from .evaluate import ProtocolConfig, evaluate, markdown_table, summarize, write_results
+from .gp import MisalignmentModel
+from .policies import make_policy
+from .train import save_trained, train_model
+
+PAPER = {"gpc_accuracy": {"x": 0.97, "y": 1.0},
+         "known-location": {"gp-sign": (79, 80), "lfd": (0, 80)},
+         "moving-hole": {"gp-sign": (48, 50), "lfd": (0, 50)}}
+NOISE = {"force_noise_std_n": 0.2, "torque_noise_std_nm": 0.01}  # a real F/T sensor's level
+
+
+@dataclass(frozen=True)
+class ReproduceSizes:
+    """How big each stage is; `quick()` is the under-five-minutes smoke version."""
+
+    probes: int = 1200
+    sweep_points: int = 41
+    rmse_models: int = 50
+    rmse_subset: int = 600
+    known_location_episodes: int = 80
+    moving_hole_episodes: int = 50
+    spiral_episodes: int | None = None  # None: as many as the others
+    noise_probes: int = 1200
+    noise_episodes: int = 80
+
+    @classmethod
+    def quick(cls) -> ReproduceSizes:
+        return cls(probes=200, sweep_points=15, rmse_models=3, rmse_subset=150,
+                   known_location_episodes=8, moving_hole_episodes=6, spiral_episodes=3,
+                   noise_probes=200, noise_episodes=6)
+
+
+def reproduce(results: Path, work: Path, sizes: ReproduceSizes, seed: int = 0,
+              workers: int | None = None, resume: bool = False,
+              log: Callable[[str], None] = print,
+              progress: Callable[[str, int, int], None] | None = None) -> dict[str, Any]:
+    """Run every stage; returns the collected numbers (also written to results/)."""
+    results.mkdir(parents=True, exist_ok=True)
+    work.mkdir(parents=True, exist_ok=True)
+    config = build_config()
+    numbers: dict[str, Any] = {"seed": seed, "sizes": sizes.__dict__,
+                               "config_hash": config.config_hash()}
+    started = time.perf_counter()
+
+    def stage(name: str) -> Callable[[int, int], None] | None:
+        log(f"[{time.perf_counter() - started:6.0f} s] {name}")
+        return (lambda done, total: progress(name, done, total)) if progress else None
+
+    stage("demonstration and DMP figure")
+    _dmp_figure(config, results / "fig_dmp.png")
+    stage("GAC convergence figure")
+    _gac_figure(config, results / "fig_gac_convergence.png")
+
+    dataset_path = work / "probes.npz"
+    bar = stage(f"collect {sizes.probes} probes")
+    if not (resume and dataset_path.exists()):
+        collect(uniform_plan(config, sizes.probes, seed), dataset_path, workers=workers,
+                resume=resume, overwrite=True, progress=bar)
+    dataset = load_dataset(dataset_path)
+    numbers["collection"] = {"probes": len(dataset), "contact": int(dataset.contact_mask.sum()),
+                             "inserted": int(dataset.inserted.sum()),
+                             "unconverged": int((~dataset.converged & ~dataset.inserted).sum())}
+
+    stage("train GP models")
+    model_path = work / "model.npz"
+    model, metrics = train_model(dataset, seed=seed)
+    save_trained(model, metrics, dataset, model_path)
+    numbers["train"] = metrics
+    _write_gpc_table(metrics, results / "gpc_accuracy.md", sizes.probes)
+
+    stage("wrench sweep along y")
+    sweep = wrench_sweep(config, work / "sweep_y.npz", n_points=sizes.sweep_points,
+                         workers=workers)
+    figures.plot_wrench_vs_misalignment(sweep.offset[:, 1], sweep.wrench, sweep.inserted,
+                                        float(sweep.offset[0, 0]),
+                                        results / "fig_wrench_vs_misalignment.png")
+    numbers["sweep_fz_n"] = {"min": float(sweep.wrench[~sweep.inserted, 2].min()),
+                             "max": float(sweep.wrench[~sweep.inserted, 2].max())}
+
+    bar = stage(f"RMSE against misalignment over {sizes.rmse_models} random splits")
+    subset = _subset(dataset, sizes.rmse_subset, seed)
+    rmse = rmse_vs_misalignment(
+        subset, n_models=sizes.rmse_models, seed=seed, progress=bar,
+        model_factory=lambda s: MisalignmentModel(random_state=s, n_restarts_optimizer=0,
+                                                  max_opt_points=200))
+    figures.plot_rmse_vs_misalignment(rmse, results / "fig_rmse_vs_misalignment.png")
+    numbers["rmse_vs_misalignment"] = {k: np.asarray(v).tolist() for k, v in rmse.items()}
+
+    protocols = ProtocolConfig()
+    evaluations = {}
+    for protocol, n in (("known-location", sizes.known_location_episodes),
+                        ("moving-hole", sizes.moving_hole_episodes)):
+        summaries, records = [], []
+        for name in ("gp-sign", "gp-regression", "lfd", "spiral"):
+            episodes = (sizes.spiral_episodes or n) if name == "spiral" else n
+            bar = stage(f"evaluate {name} on {protocol} ({episodes} episodes)")
+            got = evaluate(lambda: _env(config), make_policy(name, model), protocol, episodes,
+                           seed, protocols, progress=bar)
+            records += got
+            summaries.append(summarize(got))
+        write_results(summaries, records, results / f"eval_{protocol}.json",
+                      results / f"eval_{protocol}.md")
+        evaluations[protocol] = summaries
+    numbers["evaluations"] = evaluations
+
+    noisy_config = config.replace(**NOISE)
+    noisy_path = work / "probes_noisy.npz"
+    bar = stage(f"sensor noise: collect {sizes.noise_probes} noisy probes")
+    if not (resume and noisy_path.exists()):
+        collect(uniform_plan(noisy_config, sizes.noise_probes, seed), noisy_path,
+                workers=workers, resume=resume, overwrite=True, progress=bar)
+    noisy = load_dataset(noisy_path)
+    noisy_model, noisy_metrics = train_model(noisy, seed=seed)
+    save_trained(noisy_model, noisy_metrics, noisy, work / "model_noisy.npz")
+    summaries, records = [], []
+    for name in ("gp-sign", "gp-regression"):
+        bar = stage(f"sensor noise: evaluate {name}")
+        got = evaluate(lambda: _env(noisy_config), make_policy(name, noisy_model),
+                       "known-location", sizes.noise_episodes, seed, protocols, progress=bar)
+        records += got
+        summaries.append(summarize(got))
+    write_results(summaries, records, results / "eval_noise.json", results / "eval_noise.md",
+                  header=f"F/T noise σ = {NOISE['force_noise_std_n']} N, "
+                         f"{NOISE['torque_noise_std_nm']} N·m; trained on noisy data.\n\n")
+    numbers["noise"] = {"train": noisy_metrics, "evaluations": summaries}
+    numbers["wall_time_s"] = time.perf_counter() - started
+    numbers["machine"] = {"python": platform.python_version(), "platform": platform.platform()}
+    (results / "numbers.json").write_text(json.dumps(numbers, indent=1, default=float),
+                                          encoding="utf-8")
+    (results / "README.md").write_text(results_readme(numbers, sizes), encoding="utf-8")
+    log(f"[{time.perf_counter() - started:6.0f} s] done; wrote {results}")
+    return numbers
+
+
+def _env(config: PegInHoleConfig) -> Any:
+    from peg_env.env import PegInHoleEnv
+
+    return PegInHoleEnv(config)
+
+
+def _subset(dataset: Any, n: int, seed: int) -> Any:
+    from dataclasses import replace
+
+    if n >= len(dataset):
+        return dataset
+    idx = np.sort(np.random.default_rng(seed + 1).permutation(len(dataset))[:n])
+    return replace(dataset, wrench=dataset.wrench[idx], offset=dataset.offset[idx],
+                   converged=dataset.converged[idx], inserted=dataset.inserted[idx],
+                   probe_seed=dataset.probe_seed[idx], duration_s=dataset.duration_s[idx],
+                   traces=None)
+
+
+def _dmp_figure(config: PegInHoleConfig, path: Path) -> None:
+    from peg_env.approach import DMPApproach, demonstration_path
+
+    from .demonstration import load_demonstration
+
+    demo = load_demonstration(demonstration_path(config.approach.demonstration))
+    approach = DMPApproach(demo)
+    dt = float(np.median(np.diff(demo.t)))
+    goals = [demo.goal + np.array(d) for d in
+             ((0.06, -0.04, 0.0), (-0.05, -0.09, 0.0), (0.03, 0.05, 0.01))]
+    figures.plot_dmp(demo.t, demo.positions, approach.dmp.rollout(dt=dt),
+                     [approach.dmp.rollout(demo.start, g, dt=dt) for g in goals], path)
+
+
+def _gac_figure(config: PegInHoleConfig, path: Path) -> None:
+    from peg_env.diagnostics import controller_traces
+    from peg_env.env import PegInHoleEnv
+
+    env = PegInHoleEnv(config.replace(mode="hover"))
+    gac = config.gac
+    expected = gac.approach_speed_m_per_s * (1 - gac.gamma) / gac.accommodation_gain_m_per_n_s
+    traces = controller_traces(env, (0.004, 0.0), 2.0)
+    figures.plot_controller_traces(
+        traces, expected, f"Probe at offset (4.0, 0.0) mm: reference descends at "
+        f"{gac.approach_speed_m_per_s * 1e3:.0f} mm/s, γ={gac.gamma}, "
+        f"K_a={gac.accommodation_gain_m_per_n_s:g} m/(N·s)", path)
+
+
+def _write_gpc_table(metrics: dict[str, Any], path: Path, probes: int) -> None:
+    rows = "\n".join(
+        f"| {a} | {metrics[f'sign_acc_{a}']:.3f} | {PAPER['gpc_accuracy'][a]:.2f} | "
+        f"{metrics[f'rmse_{a}'] * 1e3:.3f} |" for a in ("x", "y"))
+    path.write_text(
+        f"# Direction classification accuracy (held-out)\n\n"
+        f"GP classifiers on {metrics['n_train']} training probes, tested on "
+        f"{metrics['n_test']} held-out probes (of {probes} collected).\n\n"
+        f"| axis | ours | paper (Table I) | GPR RMSE ours [mm] |\n|---|---|---|---|\n{rows}\n",
+        encoding="utf-8")
+
+
+def _rate(summary: dict[str, Any]) -> str:
+    return f"{summary['successes']}/{summary['episodes']}"
+
+
+def results_readme(numbers: dict[str, Any], sizes: ReproduceSizes) -> str:
+    """Our numbers next to the paper's, with one sentence each on where they differ and why."""
+    ev = numbers["evaluations"]
+    by = {p: {s["policy"]: s for s in ev[p]} for p in ev}
+    tr = numbers["train"]
+    lines = [
+        "# Results: pih against Jha et al. (2022)",
+        "",
+        f"Regenerate everything with `pih reproduce --seed {numbers['seed']}` "
+        f"(this run: {numbers['wall_time_s'] / 60:.1f} min on {numbers['machine']['platform']},"
+        f" Python {numbers['machine']['python']}, config hash {numbers['config_hash']}).",
+        f"Sizes: {sizes.probes} probes, {sizes.known_location_episodes} known-location and "
+        f"{sizes.moving_hole_episodes} moving-hole episodes per policy.",
+        "",
+        "## Table II: insertion success",
+        "",
+        "| experiment | LfD+SL (gp-sign) ours | paper | LfD ours | paper | gp-regression ours |"
+        " spiral ours |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for protocol in ("moving-hole", "known-location"):
+        b = by[protocol]
+        k, n = PAPER[protocol]["gp-sign"]
+        k0, n0 = PAPER[protocol]["lfd"]
+        lines.append(f"| {protocol} | {_rate(b['gp-sign'])} | {k}/{n} | {_rate(b['lfd'])} | "
+                     f"{k0}/{n0} | {_rate(b['gp-regression'])} | {_rate(b['spiral'])} |")
+    lines += [
+        "",
+        "- LfD: a U[-R, R]² error lands inside the 1 mm capture radius with probability "
+        "π(1 mm)²/(20 mm)² ≈ 0.8 %, so a success or two in 80 is chance, not a difference from "
+        "the paper's 0/80.",
+        "- LfD+SL: our classifier steps use the paper's 2 mm unit step with its suggested "
+        "adaptation (halving on a sign flip); the simulated wrench is noise-free and the "
+        "geometry exact, which is why it can match or exceed the robot's rate.",
+        "- Moving hole: the camera model (bias (4, −3) mm, noise 1.5 mm per axis) is ours, the "
+        "paper does not give its numbers; errors beyond R can leave the method's working range.",
+        "- Spiral search is bounded by the same 15 mm divergence rule as every policy, which "
+        "rules out errors larger than about 7.5 mm for a spiral centred on the estimate.",
+        "",
+        "Full tables (probes per success, simulated time to insertion, peak force, failures):",
+        "",
+        markdown_table(ev["known-location"] + ev["moving-hole"]),
+        "## Table I: direction classification accuracy",
+        "",
+        f"| axis | ours | paper |\n|---|---|---|\n"
+        f"| x | {tr['sign_acc_x']:.3f} | 0.97 |\n| y | {tr['sign_acc_y']:.3f} | 1.0 |",
+        "",
+        f"Held-out RMSE of the GP regressors: x {tr['rmse_x'] * 1e3:.2f} mm, "
+        f"y {tr['rmse_y'] * 1e3:.2f} mm (n = {tr['n_test']}). The paper reports the classifier "
+        "only; the regressors are the basis of our gp-regression policy.",
+        "",
+        "## Figures",
+        "",
+        "- `fig_gac_convergence.png`: GAC wrench settling at v(1−γ)/K_a next to the stiffness "
+        "follower's growing force (paper Fig. 3).",
+        f"- `fig_wrench_vs_misalignment.png`: the six wrench components along y at fixed x; Fz "
+        f"stays within [{numbers['sweep_fz_n']['min']:.2f}, {numbers['sweep_fz_n']['max']:.2f}]"
+        " N (the paper: constant) and the moments are non-linear in the offset (paper Fig. 4).",
+        f"- `fig_rmse_vs_misalignment.png`: regressor RMSE against misalignment, mean over "
+        f"{sizes.rmse_models} models on random splits of {sizes.rmse_subset} probes "
+        "(paper Fig. 5).",
+        "- `fig_dmp.png`: the demonstration, its DMP reproduction and three new goals.",
+        "",
+        "## Sensor noise",
+        "",
+        "F/T noise σ = 0.2 N and 0.01 N·m, models trained on equally noisy data:",
+        "",
+        markdown_table(numbers["noise"]["evaluations"]),
+    ]
+    return "\n".join(lines) + "\n"
