@@ -312,8 +312,32 @@ def reproduce(
         if done >= total:
             bar.close()
 
-    run(target, work / ("quick" if quick else "full"), sizes, seed=seed, workers=workers,
-        resume=resume, log=typer.echo, progress=progress)
+    from learners.collect import DatasetError
+
+    try:
+        command = f"pih reproduce{' --quick' if quick else ''} --seed {seed}"
+        run(target, work / ("quick" if quick else "full"), sizes, seed=seed, workers=workers,
+            resume=resume, command=command, log=typer.echo, progress=progress)
+    except (FileExistsError, DatasetError) as exc:
+        raise typer.BadParameter(str(exc)) from exc
+    except KeyboardInterrupt:
+        typer.echo("interrupted; rerun with --resume to reuse the finished datasets", err=True)
+        raise typer.Exit(130) from None
+
+
+@app.command()
+def bench(
+    repeats: Annotated[int, typer.Option(min=1, help="Runs per figure (medians).")] = 3,
+    probes: Annotated[int, typer.Option(min=10, help="Probes for collect/train.")] = 1200,
+    soak: Annotated[int, typer.Option(min=10, help="Probes in the memory/throughput soak.")]
+    = 10000,
+    out: Annotated[Path, typer.Option(help="Report file.")] = Path("results/BENCHMARKS.md"),
+) -> None:
+    """Benchmarks: probe throughput vs the raw mj_step limit, collect/train cost, a soak."""
+    from benchmarks.run import main
+
+    main(["--repeats", str(repeats), "--probes", str(probes), "--soak", str(soak),
+          "--out", str(out)])
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 
 from peg_env.config import PegInHoleConfig
 
-from .collect import Dataset, collect, explicit_plan, load_dataset
+from .collect import Dataset, collect, discard_partial, explicit_plan, load_dataset
 
 
 def wrench_sweep(config: PegInHoleConfig, out: str | Path, fixed_x_m: float = 0.003,
@@ -24,7 +24,9 @@ def wrench_sweep(config: PegInHoleConfig, out: str | Path, fixed_x_m: float = 0.
     ys = np.linspace(-r, r, n_points)
     offsets = np.column_stack([np.full(n_points, fixed_x_m), ys])
     plan = explicit_plan(config, offsets, seed, chunk_size=max(1, n_points // 4))
-    path = collect(plan, out, workers=workers, resume=resume, overwrite=not resume)
+    if not resume:
+        discard_partial(out)
+    path = collect(plan, out, workers=workers, resume=resume, overwrite=True)
     return load_dataset(path)
 
 

@@ -248,6 +248,13 @@ def collect(plan: CollectionPlan, out: str | Path, workers: int | None = None,
     return out
 
 
+def discard_partial(out: str | Path) -> None:
+    """Delete an unfinished collection's chunks for `out` (a fresh start)."""
+    parts = _parts_dir(Path(out))
+    if parts.exists():
+        shutil.rmtree(parts)
+
+
 def _atomic_write_text(path: Path, text: str) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(text, encoding="utf-8")

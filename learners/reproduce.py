@@ -22,7 +22,7 @@ from peg_env.config import PegInHoleConfig, build_config
 
 from . import figures
 from .analysis import rmse_vs_misalignment, wrench_sweep
-from .collect import collect, load_dataset, uniform_plan
+from .collect import collect, discard_partial, load_dataset, uniform_plan
 from .evaluate import ProtocolConfig, evaluate, markdown_table, summarize, write_results
 from .gp import MisalignmentModel
 from .policies import make_policy
@@ -56,14 +56,14 @@ class ReproduceSizes:
 
 
 def reproduce(results: Path, work: Path, sizes: ReproduceSizes, seed: int = 0,
-              workers: int | None = None, resume: bool = False,
+              workers: int | None = None, resume: bool = False, command: str = "pih reproduce",
               log: Callable[[str], None] = print,
               progress: Callable[[str, int, int], None] | None = None) -> dict[str, Any]:
     """Run every stage; returns the collected numbers (also written to results/)."""
     results.mkdir(parents=True, exist_ok=True)
     work.mkdir(parents=True, exist_ok=True)
     config = build_config()
-    numbers: dict[str, Any] = {"seed": seed, "sizes": sizes.__dict__,
+    numbers: dict[str, Any] = {"seed": seed, "sizes": sizes.__dict__, "command": command,
                                "config_hash": config.config_hash()}
     started = time.perf_counter()
 
@@ -78,6 +78,8 @@ def reproduce(results: Path, work: Path, sizes: ReproduceSizes, seed: int = 0,
 
     dataset_path = work / "probes.npz"
     bar = stage(f"collect {sizes.probes} probes")
+    if not resume:
+        discard_partial(dataset_path)
     if not (resume and dataset_path.exists()):
         collect(uniform_plan(config, sizes.probes, seed), dataset_path, workers=workers,
                 resume=resume, overwrite=True, progress=bar)
@@ -131,6 +133,8 @@ def reproduce(results: Path, work: Path, sizes: ReproduceSizes, seed: int = 0,
     noisy_config = config.replace(**NOISE)
     noisy_path = work / "probes_noisy.npz"
     bar = stage(f"sensor noise: collect {sizes.noise_probes} noisy probes")
+    if not resume:
+        discard_partial(noisy_path)
     if not (resume and noisy_path.exists()):
         collect(uniform_plan(noisy_config, sizes.noise_probes, seed), noisy_path,
                 workers=workers, resume=resume, overwrite=True, progress=bar)
@@ -227,7 +231,7 @@ def results_readme(numbers: dict[str, Any], sizes: ReproduceSizes) -> str:
     lines = [
         "# Results: pih against Jha et al. (2022)",
         "",
-        f"Regenerate everything with `pih reproduce --seed {numbers['seed']}` "
+        f"Regenerate everything with `{numbers['command']}` "
         f"(this run: {numbers['wall_time_s'] / 60:.1f} min on {numbers['machine']['platform']},"
         f" Python {numbers['machine']['python']}, config hash {numbers['config_hash']}).",
         f"Sizes: {sizes.probes} probes, {sizes.known_location_episodes} known-location and "

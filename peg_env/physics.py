@@ -51,6 +51,7 @@ class PegPhysics:
         self._force_adr = m.sensor_adr[force_id]
         self._torque_adr = m.sensor_adr[torque_id]
         self._raw = np.zeros(6)
+        self._warning_base = [0] * len(_INSTABILITY_WARNINGS)
 
     @property
     def time_s(self) -> float:
@@ -60,6 +61,7 @@ class PegPhysics:
         """Put the hole at `hole_xy` (top surface at z = 0) and the wrist at rest at
         `flange_pose` = (x, y, z, rx, ry, rz) with the command equal to it."""
         mujoco.mj_resetData(self.model, self.data)
+        self._warning_base = [self.data.warning[w].number for w in _INSTABILITY_WARNINGS]
         self.data.mocap_pos[self._mocap] = [hole_xy[0], hole_xy[1], 0.0]
         self.data.qpos[self._qpos_adr] = flange_pose
         self.data.ctrl[:] = flange_pose
@@ -70,16 +72,29 @@ class PegPhysics:
         self.data.ctrl[:] = flange_pose
 
     def tick(self) -> None:
-        """Advance one control period; raise `SimulationUnstable` on any instability sign."""
-        before = [self.data.warning[w].number for w in _INSTABILITY_WARNINGS]
+        """Advance one control period; raise `SimulationUnstable` on any instability sign.
+
+        On a bad acceleration MuJoCo warns and silently resets the state (time back to 0), so a
+        clock that fails to advance is the cheap per-tick symptom; the warning counters are read
+        only then (reading them every tick cost 7 % of a probe's wall time). Warnings that do
+        not reset (a full contact buffer) are caught by `check()` at the end of each motion.
+        """
+        before = self.data.time
         mujoco.mj_step(self.model, self.data, nstep=self.substeps)
-        after = [self.data.warning[w].number for w in _INSTABILITY_WARNINGS]
-        if after != before:
-            names = [w.name for w, b, a in zip(_INSTABILITY_WARNINGS, before, after, strict=True)
-                     if a != b]
-            raise SimulationUnstable(f"MuJoCo warned {', '.join(names)} at t={self.data.time:.4f}s")
-        if not np.isfinite(self.data.qacc).all():
-            raise SimulationUnstable(f"non-finite acceleration at t={self.data.time:.4f}s")
+        if self.data.time <= before:
+            names = ", ".join(self.warnings_since_reset()) or "a state reset"
+            raise SimulationUnstable(f"MuJoCo warned {names} at t={before:.4f}s")
+
+    def check(self) -> None:
+        """Raise `SimulationUnstable` if any instability warning fired since `reset`."""
+        names = self.warnings_since_reset()
+        if names:
+            raise SimulationUnstable(f"MuJoCo warned {', '.join(names)} by t={self.time_s:.4f}s")
+
+    def warnings_since_reset(self) -> list[str]:
+        """Names of the instability warnings raised since the last `reset`."""
+        return [w.name for w, base in zip(_INSTABILITY_WARNINGS, self._warning_base, strict=True)
+                if self.data.warning[w].number != base]
 
     def raw_wrench(self) -> NDArray[np.float64]:
         """Force (N) and torque (N·m) the flange exerts on the peg, in the sensor frame."""

@@ -149,6 +149,7 @@ class Prober:
             self.physics.tick()
             peak = max(peak, float(np.linalg.norm(self.read(rng)[:3])))
         self.commanded = target.copy()
+        self.physics.check()
         return peak
 
     def follow(self, path_xyz: NDArray[np.float64]) -> int:
@@ -161,6 +162,7 @@ class Prober:
             self.physics.command(self.commanded)
             self.physics.tick()
             contact_ticks += self.physics.peg_contacts() > 0
+        self.physics.check()
         return contact_ticks
 
     def probe(self, rng: np.random.Generator, controller: str = "gac",
@@ -202,6 +204,7 @@ class Prober:
             inserted = self.inserted()
             if duration_s is None and (converged or inserted):
                 break
+        self.physics.check()
         quasi_static = self.monitor.mean() if self.monitor.full and not inserted else wrench
         return ProbeResult(wrench=quasi_static, converged=converged, inserted=inserted,
                            peak_force_n=peak, duration_s=self.physics.time_s - t0,
@@ -255,6 +258,7 @@ class Prober:
             if tip <= self.insertion_z:
                 inserted = True
                 break
+        self.physics.check()
         return ProbeResult(wrench=wrench, converged=first.converged, inserted=inserted,
                            peak_force_n=peak, duration_s=self.physics.time_s - start_time)
 

@@ -1,0 +1,1 @@
+"""pih benchmarks (`python -m benchmarks` or `pih bench`); never run by the unit tests."""
