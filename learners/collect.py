@@ -28,7 +28,6 @@ import json
 import multiprocessing as mp
 import os
 import shutil
-import tempfile
 import time
 import zipfile
 from collections.abc import Callable, Iterator
@@ -40,6 +39,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from peg_env.config import PegInHoleConfig, build_config
+
+from .atomic_io import savez_atomic, write_text_atomic
 
 SCHEMA_VERSION = 1
 CHUNK_SIZE = 25  # probes per atomically written chunk
@@ -156,21 +157,6 @@ def _run_chunk(args: tuple[int, NDArray[np.float64], NDArray[np.int64], bool]
 
 # -- files ---------------------------------------------------------------------------------
 
-def _atomic_savez(path: Path, arrays: dict[str, NDArray[Any]]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def _load_npz(path: Path) -> dict[str, NDArray[Any]]:
     try:
         with np.load(path, allow_pickle=False) as data:
@@ -230,7 +216,7 @@ def collect(plan: CollectionPlan, out: str | Path, workers: int | None = None,
     else:
         parts.mkdir(parents=True)
         created = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-        _atomic_write_text(plan_file, json.dumps({"fingerprint": fingerprint,
+        write_text_atomic(plan_file, json.dumps({"fingerprint": fingerprint,
                                                   "created": created}))
     chunks = plan.chunks()
     todo = [i for i in range(len(chunks)) if not _chunk_is_valid(_chunk_path(parts, i),
@@ -239,7 +225,7 @@ def collect(plan: CollectionPlan, out: str | Path, workers: int | None = None,
     if progress:
         progress(done, plan.n_probes)
     for index, arrays in _run_chunks(plan, chunks, todo, workers):
-        _atomic_savez(_chunk_path(parts, index), arrays)
+        savez_atomic(_chunk_path(parts, index), arrays)
         done += len(chunks[index])
         if progress:
             progress(done, plan.n_probes)
@@ -253,12 +239,6 @@ def discard_partial(out: str | Path) -> None:
     parts = _parts_dir(Path(out))
     if parts.exists():
         shutil.rmtree(parts)
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
 
 
 def _chunk_is_valid(path: Path, expected: int) -> bool:
@@ -317,7 +297,7 @@ def _assemble(plan: CollectionPlan, parts: Path, out: Path, created: str) -> Non
         "array_sha256": {k: _array_digest(v) for k, v in arrays.items()},
     }
     arrays["meta"] = np.array(json.dumps(meta, sort_keys=True))
-    _atomic_savez(out, arrays)
+    savez_atomic(out, arrays)
 
 
 # -- reading -------------------------------------------------------------------------------

@@ -13,12 +13,13 @@ import csv
 import io
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .atomic_io import savez_atomic, write_text_atomic
 
 __all__ = [
     "CSV_COLUMNS",
@@ -169,30 +170,13 @@ def save_demonstration(demo: Demonstration, path: str | os.PathLike[str]) -> Pat
     if suffix not in (".csv", ".npz"):
         raise ValueError(f"{p}: unknown demonstration file suffix {p.suffix!r}; use .csv or .npz")
     demo = Demonstration(demo.t, demo.positions, dict(demo.meta))  # re-validate
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            if suffix == ".csv":
-                lines = [",".join(CSV_COLUMNS)]
-                for ti, xi in zip(demo.t, demo.positions, strict=True):
-                    lines.append(",".join(repr(float(v)) for v in (ti, *xi)))
-                fh.write(("\n".join(lines) + "\n").encode("utf-8"))
-            else:
-                np.savez(
-                    fh,
-                    t=demo.t,
-                    x=demo.positions,
-                    meta=np.array([json.dumps(demo.meta, sort_keys=True)]),
-                )
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp_name, p)
-    except BaseException:
-        if os.path.exists(tmp_name):
-            os.unlink(tmp_name)
-        raise
-    return p
+    if suffix == ".csv":
+        lines = [",".join(CSV_COLUMNS)]
+        for ti, xi in zip(demo.t, demo.positions, strict=True):
+            lines.append(",".join(repr(float(v)) for v in (ti, *xi)))
+        return write_text_atomic(p, "\n".join(lines) + "\n")
+    return savez_atomic(p, {"t": demo.t, "x": demo.positions,
+                            "meta": np.array([json.dumps(demo.meta, sort_keys=True)])})
 
 
 def _smooth_noise(rng: np.random.Generator, s: np.ndarray, n_modes: int = 6) -> np.ndarray:

@@ -5,7 +5,8 @@ Protocols (paper, "Performance of the ML-based Controller", Table II):
   (paper: 80 trials; LfD+SL 79/80, LfD 0/80).
 - `moving-hole`: hole positions drawn uniformly in a 12 cm × 10 cm region, the estimate from a
   camera error model biased in one direction plus Gaussian noise (paper: 50 trials; 48/50 vs
-  0/50). Bias and noise are `ProtocolConfig` fields, in `configs/protocols.yaml`.
+  0/50). Bias and noise are `ProtocolConfig` fields; `configs/protocols.yaml` documents the
+  defaults and an edited copy can be passed with `pih evaluate --protocols`.
 
 Reported per policy: success with a Wilson 95 % interval, probes per success, simulated time to
 insertion (from the end of the approach), peak contact force, and failures by reason.
@@ -15,7 +16,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -26,6 +26,8 @@ import numpy as np
 import yaml
 
 from peg_env.env import PegInHoleEnv
+
+from .atomic_io import write_text_atomic
 
 PROTOCOLS = ("known-location", "moving-hole")
 
@@ -195,12 +197,5 @@ def write_results(summaries: list[dict[str, Any]], records: list[EpisodeRecord],
                   json_path: str | Path, md_path: str | Path, header: str = "") -> None:
     """JSON (summaries plus every episode) and a Markdown table, each written atomically."""
     payload = {"summaries": summaries, "episodes": [asdict(r) for r in records]}
-    _atomic_text(Path(json_path), json.dumps(payload, indent=1))
-    _atomic_text(Path(md_path), header + markdown_table(summaries))
-
-
-def _atomic_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    write_text_atomic(json_path, json.dumps(payload, indent=1))
+    write_text_atomic(md_path, header + markdown_table(summaries))

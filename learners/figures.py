@@ -11,18 +11,17 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
+from .atomic_io import atomic_writer  # noqa: E402
+
 GOAL_COLOURS = ("tab:blue", "tab:green", "tab:purple", "tab:brown")
 WRENCH_LABELS = ("Fx [N]", "Fy [N]", "Fz [N]", "Mx [N·m]", "My [N·m]", "Mz [N·m]")
 
 
 def _save(fig: plt.Figure, path: str | Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=120)
+    with atomic_writer(path) as fh:
+        fig.savefig(fh, dpi=120, format="png")
     plt.close(fig)
-    tmp.replace(path)
-    return path
+    return Path(path)
 
 
 def plot_controller_traces(traces: dict[str, dict[str, NDArray[np.float64]]],

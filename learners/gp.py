@@ -39,7 +39,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import tempfile
 import warnings
 import zipfile
 import zlib
@@ -56,6 +55,8 @@ from sklearn.gaussian_process import GaussianProcessClassifier, GaussianProcessR
 from sklearn.gaussian_process.kernels import RBF, Kernel, WhiteKernel
 from sklearn.gaussian_process.kernels import ConstantKernel as C
 from threadpoolctl import threadpool_limits
+
+from .atomic_io import savez_atomic
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -545,18 +546,7 @@ class MisalignmentModel(BaseEstimator):
             arrays[f"gpc_train_idx_{a}"] = np.asarray(self.gpc_train_idx_[i], dtype=np.int64)
         assert set(arrays) == set(_FILE_LAYOUT)
 
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez_compressed(fh, **arrays)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        return savez_atomic(path, arrays, compressed=True)
 
     @staticmethod
     def read_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:

@@ -22,6 +22,7 @@ from peg_env.config import PegInHoleConfig, build_config
 
 from . import figures
 from .analysis import rmse_vs_misalignment, wrench_sweep
+from .atomic_io import write_text_atomic
 from .collect import collect, discard_partial, load_dataset, uniform_plan
 from .evaluate import ProtocolConfig, evaluate, markdown_table, summarize, write_results
 from .gp import MisalignmentModel
@@ -154,9 +155,8 @@ def reproduce(results: Path, work: Path, sizes: ReproduceSizes, seed: int = 0,
     numbers["noise"] = {"train": noisy_metrics, "evaluations": summaries}
     numbers["wall_time_s"] = time.perf_counter() - started
     numbers["machine"] = {"python": platform.python_version(), "platform": platform.platform()}
-    (results / "numbers.json").write_text(json.dumps(numbers, indent=1, default=float),
-                                          encoding="utf-8")
-    (results / "README.md").write_text(results_readme(numbers, sizes), encoding="utf-8")
+    write_text_atomic(results / "numbers.json", json.dumps(numbers, indent=1, default=float))
+    write_text_atomic(results / "README.md", results_readme(numbers, sizes))
     log(f"[{time.perf_counter() - started:6.0f} s] done; wrote {results}")
     return numbers
 
@@ -211,12 +211,12 @@ def _write_gpc_table(metrics: dict[str, Any], path: Path, probes: int) -> None:
     rows = "\n".join(
         f"| {a} | {metrics[f'sign_acc_{a}']:.3f} | {PAPER['gpc_accuracy'][a]:.2f} | "
         f"{metrics[f'rmse_{a}'] * 1e3:.3f} |" for a in ("x", "y"))
-    path.write_text(
+    write_text_atomic(
+        path,
         f"# Direction classification accuracy (held-out)\n\n"
         f"GP classifiers on {metrics['n_train']} training probes, tested on "
         f"{metrics['n_test']} held-out probes (of {probes} collected).\n\n"
-        f"| axis | ours | paper (Table I) | GPR RMSE ours [mm] |\n|---|---|---|---|\n{rows}\n",
-        encoding="utf-8")
+        f"| axis | ours | paper (Table I) | GPR RMSE ours [mm] |\n|---|---|---|---|\n{rows}\n")
 
 
 def _rate(summary: dict[str, Any]) -> str:

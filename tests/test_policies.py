@@ -153,3 +153,10 @@ def test_divergence_and_attempt_limits_give_the_right_reason() -> None:
     assert not record.success and record.failure == "diverged"
     record = evaluate(_hover_env, LfDPolicy(), "known-location", 1, seed=3)[0]
     assert record.failure == "max_probes" and record.probes == 10
+
+
+def test_protocols_yaml_equals_the_defaults() -> None:
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "configs" / "protocols.yaml"
+    assert ProtocolConfig.from_yaml(path) == ProtocolConfig()
