@@ -231,6 +231,9 @@ def evaluate_command(
         help="Model from `pih train` (needed by the GP policies).")] = None,
     seed: Annotated[int, typer.Option(help="Seed of the episode list (same for all policies).")]
     = 0,
+    force: Annotated[bool, typer.Option(
+        help="Use a model trained for another configuration (its config hash differs).")]
+    = False,
     results: Annotated[Path, typer.Option(help="Folder for the JSON and Markdown tables.")]
     = Path("results"),
     protocols: Annotated[Path | None, typer.Option(
@@ -254,7 +257,8 @@ def evaluate_command(
     loaded = None
     if model is not None:
         try:
-            loaded = MisalignmentModel.load(model, expected_config_hash=resolved.config_hash())
+            loaded = MisalignmentModel.load(model, expected_config_hash=resolved.config_hash(),
+                                            force=force)
         except ModelFileError as exc:
             raise typer.BadParameter(str(exc)) from exc
     summaries, records = [], []

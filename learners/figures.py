@@ -93,8 +93,10 @@ def plot_wrench_vs_misalignment(y_m: NDArray[np.float64], wrench: NDArray[np.flo
                     label="inserted (no contact wrench)")
         ax.set_ylabel(WRENCH_LABELS[i])
         ax.grid(alpha=0.3)
+        ax.ticklabel_format(axis="y", useOffset=False)
         if i >= 3:
             ax.set_xlabel("misalignment y [mm]")
+    axes[0, 2].set_ylim(0.0, 1.25 * max(1e-9, float(np.max(wrench[contact, 2], initial=0.0))))
     if inserted.any():
         axes[0, 0].legend(fontsize=8)
     fig.suptitle(f"Quasi-static wrench against misalignment along y at x = {fixed_x_m * 1e3:.1f}"

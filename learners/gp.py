@@ -105,6 +105,13 @@ _EXPLAINED_WARNINGS: list[tuple[str, re.Pattern[str], str]] = [
         "synthetic data: same accuracy, 3-4x lower held-out log-loss than caps of 1e3/1e4).",
     ),
     (
+        "gpr",
+        re.compile(r"noise_level is close to the specified lower bound"),
+        "regressor white noise at its lower bound (1e-5 of the target variance, ~20 µm): the "
+        "simulated wrench is deterministic, so on small noise-free datasets the likelihood "
+        "prefers no noise at all; seen with 30-150 probes, not with 1,200 or with sensor noise.",
+    ),
+    (
         "gpc",
         re.compile(r"noise_level is close to the specified lower bound"),
         "white noise at its lower bound: for the Laplace GPC the Bernoulli likelihood already "

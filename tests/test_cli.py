@@ -54,3 +54,32 @@ def test_demo_plot_rejects_a_malformed_file(tmp_path: Path) -> None:
     result = runner.invoke(app, ["demo", "--plot", str(tmp_path / "p.png"),
                                  "--demonstration", str(bad)])
     assert result.exit_code != 0
+
+
+def test_collect_train_evaluate_from_the_cli(tmp_path: Path) -> None:
+    data, model, results = tmp_path / "p.npz", tmp_path / "m.npz", tmp_path / "res"
+    got = runner.invoke(app, ["collect", "--out", str(data), "--n", "40", "--workers", "1"])
+    assert got.exit_code == 0, got.output
+    got = runner.invoke(app, ["collect", "--out", str(data), "--n", "40", "--workers", "1"])
+    assert got.exit_code != 0 and "overwrite" in got.output  # never clobbers silently
+    got = runner.invoke(app, ["train", "--data", str(data), "--out", str(model)])
+    assert got.exit_code == 0, got.output
+    assert "sign accuracy" in got.output and model.exists()
+    got = runner.invoke(app, ["evaluate", "--policy", "gp-regression", "--episodes", "2",
+                              "--model", str(model), "--results", str(results)])
+    assert got.exit_code == 0, got.output
+    assert "| known-location | gp-regression |" in got.output
+    assert (results / "eval_known-location_gp-regression.json").exists()
+
+
+def test_evaluate_refuses_a_model_for_another_geometry(tmp_path: Path) -> None:
+    data, model = tmp_path / "p.npz", tmp_path / "m.npz"
+    assert runner.invoke(app, ["collect", "--out", str(data), "--n", "30", "--workers", "1",
+                               "--set", "radial_clearance_m=0.0015"]).exit_code == 0
+    assert runner.invoke(app, ["train", "--data", str(data), "--out", str(model)]).exit_code == 0
+    got = runner.invoke(app, ["evaluate", "--policy", "gp-sign", "--episodes", "1",
+                              "--model", str(model), "--results", str(tmp_path)])
+    assert got.exit_code != 0 and "config_hash" in got.output
+    got = runner.invoke(app, ["evaluate", "--policy", "gp-sign", "--episodes", "1", "--force",
+                              "--model", str(model), "--results", str(tmp_path)])
+    assert got.exit_code == 0, got.output
