@@ -28,24 +28,37 @@ def _rss_mb() -> float:
         return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
-def raw_step_rate(repeats: int, steps: int = 5000) -> dict[str, float]:
-    """mj_step in C (nstep), no Python in the loop, with the peg resting on the rim."""
-    from peg_env.diagnostics import run_probe
-    from peg_env.env import PegInHoleEnv
-
-    env = PegInHoleEnv(mode="hover")
-    result = run_probe(env, (0.004, 0.0))
-    m, d = env.physics.model, env.physics.data
-    contacts = d.ncon
+def _nstep_rate(m: mujoco.MjModel, d: mujoco.MjData, repeats: int, steps: int) -> float:
     rates = []
     for _ in range(repeats):
         start = time.perf_counter()
         mujoco.mj_step(m, d, nstep=steps)
         rates.append(steps / (time.perf_counter() - start))
+    return statistics.median(rates)
+
+
+def raw_step_rate(repeats: int, steps: int = 5000) -> dict[str, float]:
+    """mj_step in C (nstep), no Python in the loop: with the peg resting on the rim, and in
+    free space at the hover pose. A probe spends part of its steps descending out of contact,
+    so the limit for one probe weights the two rates by its own share of contact ticks."""
+    from peg_env.diagnostics import run_probe
+    from peg_env.env import PegInHoleEnv
+
+    env = PegInHoleEnv(mode="hover")
+    m, d = env.physics.model, env.physics.data
+    env.reset(seed=0, options={"offset": (0.004, 0.0)})
+    free = _nstep_rate(m, d, repeats, steps // 5)
+    result = run_probe(env, (0.004, 0.0), record=True)
+    contacts = d.ncon
+    contact = _nstep_rate(m, d, repeats, steps)
+    assert result.trace is not None
+    share = float(np.mean(result.trace["tip_z_m"] <= 1e-6))  # peg down on the surface
     steps_per_probe = result.duration_s / env.config.wrist.timestep_s
-    return {"steps_per_s": statistics.median(rates), "contacts": contacts,
-            "steps_per_probe": steps_per_probe,
-            "ideal_probes_per_s": statistics.median(rates) / steps_per_probe}
+    seconds_per_probe = steps_per_probe * (share / contact + (1 - share) / free)
+    return {"steps_per_s": contact, "free_steps_per_s": free, "contacts": contacts,
+            "contact_share": share, "steps_per_probe": steps_per_probe,
+            "limit_steps_per_s": steps_per_probe / seconds_per_probe,
+            "ideal_probes_per_s": 1.0 / seconds_per_probe}
 
 
 def env_probe_rate(repeats: int, probes: int = 40) -> dict[str, float]:
@@ -127,7 +140,7 @@ def soak(probes: int, report_every: int) -> list[dict[str, float]]:
 
 def write_report(path: Path, raw: dict, env: dict, costs: dict, soak_rows: list,
                  args: argparse.Namespace) -> None:
-    ratio = env["steps_per_s"] / raw["steps_per_s"]
+    ratio = env["steps_per_s"] / raw["limit_steps_per_s"]
     lines = [
         "# Benchmarks",
         "",
@@ -143,7 +156,10 @@ def write_report(path: Path, raw: dict, env: dict, costs: dict, soak_rows: list,
         "|---|---|",
         f"| raw `mj_step` rate in contact ({raw['contacts']} contacts, nstep in C) | "
         f"{raw['steps_per_s']:.0f} steps/s |",
-        f"| physics steps of one converged probe | {raw['steps_per_probe']:.0f} |",
+        f"| raw `mj_step` rate in free space | {raw['free_steps_per_s']:.0f} steps/s |",
+        f"| physics steps of one converged probe (share in contact) | "
+        f"{raw['steps_per_probe']:.0f} ({raw['contact_share']:.0%}) |",
+        f"| limit for that mix of steps | {raw['limit_steps_per_s']:.0f} steps/s |",
         f"| ideal probes/s (limit) | {raw['ideal_probes_per_s']:.2f} |",
         f"| env.reset + env.step probes/s | {env['probes_per_s']:.2f} |",
         f"| env physics steps/s | {env['steps_per_s']:.0f} |",

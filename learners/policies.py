@@ -63,7 +63,23 @@ class SignSteps:
         return np.where(axes, -sign * self.steps, 0.0)
 
 
-class GPSignPolicy:
+class _CorrectAfterFirstProbe:
+    """Shared episode logic of the GP policies: probe at the estimate first, then correct."""
+
+    def reset(self) -> None:
+        self._started = False
+
+    def act(self, obs: NDArray[np.float32], info: dict[str, Any]) -> NDArray[np.float64]:
+        if not self._started:
+            self._started = True
+            return np.zeros(2)
+        return self._correct(np.asarray(obs[:6], dtype=float)[None])
+
+    def _correct(self, wrench: NDArray[np.float64]) -> NDArray[np.float64]:
+        raise NotImplementedError
+
+
+class GPSignPolicy(_CorrectAfterFirstProbe):
     """The paper's LfD+SL controller: per axis, a unit step against the classifier's sign.
 
     The first action is (0, 0): probe at the estimate. After each probe the GP classifier
@@ -85,17 +101,14 @@ class GPSignPolicy:
         self.reset()
 
     def reset(self) -> None:
-        self._started = False
+        super().reset()
         self._steps.reset()
 
-    def act(self, obs: NDArray[np.float32], info: dict[str, Any]) -> NDArray[np.float64]:
-        if not self._started:
-            self._started = True
-            return np.zeros(2)
-        return self._steps(self.model.predict_sign(np.asarray(obs[:6], dtype=float)[None])[0])
+    def _correct(self, wrench: NDArray[np.float64]) -> NDArray[np.float64]:
+        return self._steps(self.model.predict_sign(wrench)[0])
 
 
-class GPRegressionPolicy:
+class GPRegressionPolicy(_CorrectAfterFirstProbe):
     """Ours: move by the regressors' predicted offset, falling back to sign steps when unsure.
 
     The correction is -mean, shrunk by `gain` and clipped to `max_step_m`. Where the predictive
@@ -120,14 +133,10 @@ class GPRegressionPolicy:
         self.reset()
 
     def reset(self) -> None:
-        self._started = False
+        super().reset()
         self._fallback.reset()
 
-    def act(self, obs: NDArray[np.float32], info: dict[str, Any]) -> NDArray[np.float64]:
-        if not self._started:
-            self._started = True
-            return np.zeros(2)
-        wrench = np.asarray(obs[:6], dtype=float)[None]
+    def _correct(self, wrench: NDArray[np.float64]) -> NDArray[np.float64]:
         mean, std = self.model.predict_offset(wrench, return_std=True)
         correction = np.clip(-self.gain * mean[0], -self.max_step_m, self.max_step_m)
         unsure = std[0] > self.max_std_m

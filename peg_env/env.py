@@ -40,8 +40,9 @@ class PegInHoleEnv(gym.Env):
     clipped (`info["action_clipped"]`); NaN/inf actions raise `ValueError`.
 
     ## Observation space
-    The tared quasi-static wrench at the end of the probe, in the sensor frame (axes aligned with
-    the world; z up), as the environment's push on the peg, float32:
+    The tared quasi-static wrench at the end of the probe (its mean over the last
+    `probe.convergence_window_s`), in the sensor frame (axes aligned with the world; z up), as
+    the environment's push on the peg, float32:
 
     | index | name | unit |
     |---|---|---|
