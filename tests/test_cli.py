@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
 from typer.testing import CliRunner
 
 from cli import app
@@ -80,6 +81,7 @@ def test_evaluate_refuses_a_model_for_another_geometry(tmp_path: Path) -> None:
     got = runner.invoke(app, ["evaluate", "--policy", "gp-sign", "--episodes", "1",
                               "--model", str(model), "--results", str(tmp_path)])
     assert got.exit_code != 0 and "config_hash" in got.output
-    got = runner.invoke(app, ["evaluate", "--policy", "gp-sign", "--episodes", "1", "--force",
-                              "--model", str(model), "--results", str(tmp_path)])
+    with pytest.warns(UserWarning, match="loading anyway"):
+        got = runner.invoke(app, ["evaluate", "--policy", "gp-sign", "--episodes", "1",
+                                  "--force", "--model", str(model), "--results", str(tmp_path)])
     assert got.exit_code == 0, got.output

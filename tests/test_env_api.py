@@ -21,6 +21,8 @@ def test_registered_under_both_names() -> None:
         env.close()
 
 
+@pytest.mark.filterwarnings("ignore:.*observation space m.* value is.*infinity")  # by design:
+# the wrench has no physical bound we could promise, so the Box is unbounded.
 def test_check_env_passes() -> None:
     # check_env insists that one random step never truncates; with the paper's error model a
     # random 10 mm correction on a 10 mm error can legitimately diverge (> 15 mm) at once, so
