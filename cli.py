@@ -6,7 +6,6 @@ import time
 from pathlib import Path
 from typing import Annotated, Any
 
-import numpy as np
 import typer
 
 app = typer.Typer(help="Force-guided peg-in-hole insertion after Jha et al. (2022): simulate "
@@ -68,8 +67,9 @@ def probe(
     With --plot, also trace the GAC and the plain stiffness follower under the same reference
     for --duration seconds (the paper's GAC convergence figure, with its contrast).
     """
-    from peg_env.diagnostics import controller_traces, run_probe
+    from peg_env.diagnostics import run_probe
     from peg_env.env import WRENCH_LABELS, PegInHoleEnv
+    from peg_env.probe import gac_steady_force_n
 
     resolved = _config(config, set_)
     env = PegInHoleEnv(resolved)
@@ -79,17 +79,11 @@ def probe(
         typer.echo(f"{name:>3} = {value:+.5f} {unit}")
     typer.echo(f"converged={result.converged} inserted={result.inserted} "
                f"duration={result.duration_s:.3f} s peak_force={result.peak_force_n:.3f} N")
-    gac = resolved.gac
-    expected = gac.approach_speed_m_per_s * (1 - gac.gamma) / gac.accommodation_gain_m_per_n_s
-    typer.echo(f"GAC closed form v(1-γ)/K_a = {expected:.4f} N")
+    typer.echo(f"GAC closed form v(1-γ)/K_a = {gac_steady_force_n(resolved):.4f} N")
     if plot is not None:
-        from learners.figures import plot_controller_traces
+        from learners.analysis import gac_figure
 
-        traces = controller_traces(env, (dx, dy), duration)
-        title = (f"Probe at offset ({dx * 1e3:.1f}, {dy * 1e3:.1f}) mm: reference descends at "
-                 f"{gac.approach_speed_m_per_s * 1e3:.0f} mm/s, γ={gac.gamma}, "
-                 f"K_a={gac.accommodation_gain_m_per_n_s:g} m/(N·s)")
-        typer.echo(f"wrote {plot_controller_traces(traces, expected, title, plot)}")
+        typer.echo(f"wrote {gac_figure(env, (dx, dy), duration, plot)}")
     env.close()
 
 
@@ -109,7 +103,7 @@ def demo(
     """Regenerate the shipped demonstration (--out) and/or plot its DMP (--plot)."""
     from learners.demo_recording import record_demonstration
     from learners.demonstration import load_demonstration, save_demonstration
-    from peg_env.approach import DMPApproach, demonstration_path
+    from peg_env.approach import demonstration_path
 
     resolved = _config(config, set_)
     if out is None and plot is None:
@@ -117,21 +111,14 @@ def demo(
     if out is not None:
         typer.echo(f"wrote {save_demonstration(record_demonstration(resolved, seed=seed), out)}")
     if plot is not None:
-        from learners.figures import plot_dmp
+        from learners.analysis import dmp_figure
 
         source = demonstration or out or demonstration_path(resolved.approach.demonstration)
         try:
             recorded = load_demonstration(source)
         except ValueError as exc:
             raise typer.BadParameter(str(exc)) from exc
-        approach = DMPApproach(recorded)
-        dt = float(np.median(np.diff(recorded.t)))
-        reproduction = approach.dmp.rollout(dt=dt)
-        goals = [recorded.goal + np.array(d) for d in
-                 ((0.06, -0.04, 0.0), (-0.05, -0.09, 0.0), (0.03, 0.05, 0.01))]
-        generalisations = [approach.dmp.rollout(recorded.start, g, dt=dt) for g in goals]
-        written = plot_dmp(recorded.t, recorded.positions, reproduction, generalisations, plot)
-        typer.echo(f"wrote {written}")
+        typer.echo(f"wrote {dmp_figure(recorded, plot)}")
 
 
 @app.command("collect")

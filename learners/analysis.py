@@ -30,6 +30,38 @@ def wrench_sweep(config: PegInHoleConfig, out: str | Path, fixed_x_m: float = 0.
     return load_dataset(path)
 
 
+DMP_FIGURE_GOAL_SHIFTS_M = ((0.06, -0.04, 0.0), (-0.05, -0.09, 0.0), (0.03, 0.05, 0.01))
+
+
+def dmp_figure(demo: Any, path: str | Path) -> Path:
+    """`fig_dmp.png`: a demonstration, its DMP reproduction and three new goals."""
+    from peg_env.approach import DMPApproach
+
+    from .figures import plot_dmp
+
+    approach = DMPApproach(demo)
+    dt = float(np.median(np.diff(demo.t)))
+    goals = [demo.goal + np.array(d) for d in DMP_FIGURE_GOAL_SHIFTS_M]
+    return plot_dmp(demo.t, demo.positions, approach.dmp.rollout(dt=dt),
+                    [approach.dmp.rollout(demo.start, g, dt=dt) for g in goals], path)
+
+
+def gac_figure(env: Any, offset: tuple[float, float], duration_s: float,
+               path: str | Path) -> Path:
+    """`fig_gac_convergence.png`: GAC and stiffness follower traced under one reference."""
+    from peg_env.diagnostics import controller_traces
+    from peg_env.probe import gac_steady_force_n
+
+    from .figures import plot_controller_traces
+
+    gac = env.config.gac
+    title = (f"Probe at offset ({offset[0] * 1e3:.1f}, {offset[1] * 1e3:.1f}) mm: reference "
+             f"descends at {gac.approach_speed_m_per_s * 1e3:.0f} mm/s, γ={gac.gamma}, "
+             f"K_a={gac.accommodation_gain_m_per_n_s:g} m/(N·s)")
+    return plot_controller_traces(controller_traces(env, offset, duration_s),
+                                  gac_steady_force_n(env.config), title, path)
+
+
 def binned_rmse(abs_offset: NDArray[np.float64], error: NDArray[np.float64],
                 edges: NDArray[np.float64]) -> NDArray[np.float64]:
     """RMSE of `error` within bins of |offset| (NaN for empty bins)."""

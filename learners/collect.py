@@ -135,7 +135,7 @@ def _run_chunk(args: tuple[int, NDArray[np.float64], NDArray[np.int64], bool]
         env.reset(seed=int(seeds[i]), options={"offset": offsets[i]})
         try:
             result = env.prober.probe(env.np_random, record=traces)
-        except Exception as exc:  # instability: record it as a non-converged probe, loudly
+        except Exception as exc:  # an unstable probe stops the collection, naming the offset
             raise RuntimeError(f"probe at offset {offsets[i]} failed: {exc}") from exc
         out["wrench"][i] = result.wrench
         out["converged"][i] = result.converged

@@ -18,12 +18,14 @@ from typing import Any
 
 import numpy as np
 
+from peg_env.approach import demonstration_path
 from peg_env.config import PegInHoleConfig, build_config
 
 from . import figures
-from .analysis import rmse_vs_misalignment, wrench_sweep
+from .analysis import dmp_figure, gac_figure, rmse_vs_misalignment, wrench_sweep
 from .atomic_io import write_text_atomic
 from .collect import collect, discard_partial, load_dataset, uniform_plan
+from .demonstration import load_demonstration
 from .evaluate import ProtocolConfig, evaluate, markdown_table, summarize, write_results
 from .gp import MisalignmentModel
 from .policies import make_policy
@@ -73,9 +75,11 @@ def reproduce(results: Path, work: Path, sizes: ReproduceSizes, seed: int = 0,
         return (lambda done, total: progress(name, done, total)) if progress else None
 
     stage("demonstration and DMP figure")
-    _dmp_figure(config, results / "fig_dmp.png")
+    dmp_figure(load_demonstration(demonstration_path(config.approach.demonstration)),
+               results / "fig_dmp.png")
     stage("GAC convergence figure")
-    _gac_figure(config, results / "fig_gac_convergence.png")
+    gac_figure(_env(config.replace(mode="hover")), (0.004, 0.0), 2.0,
+               results / "fig_gac_convergence.png")
 
     dataset_path = work / "probes.npz"
     bar = stage(f"collect {sizes.probes} probes")
@@ -177,34 +181,6 @@ def _subset(dataset: Any, n: int, seed: int) -> Any:
                    converged=dataset.converged[idx], inserted=dataset.inserted[idx],
                    probe_seed=dataset.probe_seed[idx], duration_s=dataset.duration_s[idx],
                    traces=None)
-
-
-def _dmp_figure(config: PegInHoleConfig, path: Path) -> None:
-    from peg_env.approach import DMPApproach, demonstration_path
-
-    from .demonstration import load_demonstration
-
-    demo = load_demonstration(demonstration_path(config.approach.demonstration))
-    approach = DMPApproach(demo)
-    dt = float(np.median(np.diff(demo.t)))
-    goals = [demo.goal + np.array(d) for d in
-             ((0.06, -0.04, 0.0), (-0.05, -0.09, 0.0), (0.03, 0.05, 0.01))]
-    figures.plot_dmp(demo.t, demo.positions, approach.dmp.rollout(dt=dt),
-                     [approach.dmp.rollout(demo.start, g, dt=dt) for g in goals], path)
-
-
-def _gac_figure(config: PegInHoleConfig, path: Path) -> None:
-    from peg_env.diagnostics import controller_traces
-    from peg_env.env import PegInHoleEnv
-
-    env = PegInHoleEnv(config.replace(mode="hover"))
-    gac = config.gac
-    expected = gac.approach_speed_m_per_s * (1 - gac.gamma) / gac.accommodation_gain_m_per_n_s
-    traces = controller_traces(env, (0.004, 0.0), 2.0)
-    figures.plot_controller_traces(
-        traces, expected, f"Probe at offset (4.0, 0.0) mm: reference descends at "
-        f"{gac.approach_speed_m_per_s * 1e3:.0f} mm/s, γ={gac.gamma}, "
-        f"K_a={gac.accommodation_gain_m_per_n_s:g} m/(N·s)", path)
 
 
 def _write_gpc_table(metrics: dict[str, Any], path: Path, probes: int) -> None:

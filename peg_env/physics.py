@@ -40,8 +40,6 @@ class PegPhysics:
         m = self.model
         self._qpos_adr = np.array([m.jnt_qposadr[mujoco.mj_name2id(
             m, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in JOINTS])
-        self._qvel_adr = np.array([m.jnt_dofadr[mujoco.mj_name2id(
-            m, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in JOINTS])
         self._mocap = m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, HOLE_BODY)]
         self._peg_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, PEG_BODY)
         self._peg_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, PEG_GEOM)
@@ -106,10 +104,6 @@ class PegPhysics:
     def flange_pose(self) -> NDArray[np.float64]:
         """Measured wrist pose x (m, rad): the joint positions of the Cartesian chain."""
         return self.data.qpos[self._qpos_adr].copy()
-
-    def flange_speed(self) -> float:
-        """Translational speed of the wrist (m/s)."""
-        return float(np.linalg.norm(self.data.qvel[self._qvel_adr[:3]]))
 
     def peg_tip_z(self) -> float:
         """Height of the peg's bottom face centre above the hole's top surface (m)."""

@@ -87,6 +87,12 @@ class ConvergenceMonitor:
         return bool(np.all(np.abs(newer - older) <= self.tolerance))
 
 
+def gac_steady_force_n(config: PegInHoleConfig) -> float:
+    """Closed-form converged contact force of a blocked GAC probe, v(1-γ)/K_a (N)."""
+    gac = config.gac
+    return gac.approach_speed_m_per_s * (1.0 - gac.gamma) / gac.accommodation_gain_m_per_n_s
+
+
 def gac_time_constant_s(config: PegInHoleConfig) -> float:
     """Time constant of the blocked GAC loop on the approach axis, (1-γ)/(K_a K_z): the
     force's approach to v(1-γ)/K_a is exponential with it, whatever the velocity."""

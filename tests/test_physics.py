@@ -118,3 +118,12 @@ def test_chamfer_widens_the_capture_radius() -> None:
     radius = capture_radius_m(env, 0.0, upper_m=0.004)
     clearance = env.config.geometry.radial_clearance_m
     assert clearance + 2e-4 < radius < clearance + env.config.geometry.chamfer_m
+
+
+def test_ring_polygon_stays_within_25_um_of_the_circle() -> None:
+    from peg_env.config import PegInHoleConfig
+    from peg_env.scene import polygon_radius_error_m
+
+    g = PegInHoleConfig().geometry
+    assert polygon_radius_error_m(g.hole_radius_m, g.ring_segments) < 25e-6
+    assert polygon_radius_error_m(g.hole_radius_m, 40) > 25e-6  # why N >= 48
