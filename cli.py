@@ -102,8 +102,8 @@ def demo(
 ) -> None:
     """Regenerate the shipped demonstration (--out) and/or plot its DMP (--plot)."""
     from learners.demo_recording import record_demonstration
-    from learners.demonstration import load_demonstration, save_demonstration
     from peg_env.approach import demonstration_path
+    from peg_env.demonstration import load_demonstration, save_demonstration
 
     resolved = _config(config, set_)
     if out is None and plot is None:

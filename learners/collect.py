@@ -38,9 +38,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from peg_env.atomic_io import savez_atomic, write_text_atomic
 from peg_env.config import PegInHoleConfig, build_config
-
-from .atomic_io import savez_atomic, write_text_atomic
 
 SCHEMA_VERSION = 1
 CHUNK_SIZE = 25  # probes per atomically written chunk

@@ -11,9 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from peg_env.config import PegInHoleConfig
+from peg_env.demonstration import Demonstration, make_joystick_demonstration
 from peg_env.physics import PegPhysics
-
-from .demonstration import Demonstration, make_joystick_demonstration
 
 RECORD_RATE_HZ = 100.0  # Hz, the sample rate of the recorded file
 

@@ -25,9 +25,8 @@ from typing import Any
 import numpy as np
 import yaml
 
+from peg_env.atomic_io import write_text_atomic
 from peg_env.env import PegInHoleEnv
-
-from .atomic_io import write_text_atomic
 
 PROTOCOLS = ("known-location", "moving-hole")
 

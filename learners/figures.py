@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
-from .atomic_io import atomic_writer  # noqa: E402
+from peg_env.atomic_io import atomic_writer  # noqa: E402
 
 GOAL_COLOURS = ("tab:blue", "tab:green", "tab:purple", "tab:brown")
 WRENCH_LABELS = ("Fx [N]", "Fy [N]", "Fz [N]", "Mx [N·m]", "My [N·m]", "Mz [N·m]")

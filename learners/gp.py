@@ -56,7 +56,7 @@ from sklearn.gaussian_process.kernels import RBF, Kernel, WhiteKernel
 from sklearn.gaussian_process.kernels import ConstantKernel as C
 from threadpoolctl import threadpool_limits
 
-from .atomic_io import savez_atomic
+from peg_env.atomic_io import savez_atomic
 
 __all__ = [
     "SCHEMA_VERSION",

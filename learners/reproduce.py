@@ -19,13 +19,13 @@ from typing import Any
 import numpy as np
 
 from peg_env.approach import demonstration_path
+from peg_env.atomic_io import write_text_atomic
 from peg_env.config import PegInHoleConfig, build_config
+from peg_env.demonstration import load_demonstration
 
 from . import figures
 from .analysis import dmp_figure, gac_figure, rmse_vs_misalignment, wrench_sweep
-from .atomic_io import write_text_atomic
 from .collect import collect, discard_partial, load_dataset, uniform_plan
-from .demonstration import load_demonstration
 from .evaluate import ProtocolConfig, evaluate, markdown_table, summarize, write_results
 from .gp import MisalignmentModel
 from .policies import make_policy

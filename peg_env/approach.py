@@ -13,11 +13,10 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from learners.demonstration import Demonstration, load_demonstration
-from learners.dmp import DMP
+from peg_env.demonstration import Demonstration, load_demonstration
+from peg_env.dmp import DMP
 
-SHIPPED_DEMONSTRATION = Path(__file__).resolve().parents[1] / "learners" / "data" / \
-    "demonstration.csv"
+SHIPPED_DEMONSTRATION = Path(__file__).resolve().parent / "data" / "demonstration.csv"
 
 
 def demonstration_path(configured: str) -> Path:

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from learners.demonstration import load_demonstration
 from peg_env.approach import SHIPPED_DEMONSTRATION
+from peg_env.demonstration import load_demonstration
 from peg_env.env import PegInHoleEnv
 
 

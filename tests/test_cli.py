@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -45,7 +46,12 @@ def test_demo_regenerates_the_shipped_demonstration(tmp_path: Path) -> None:
     out, plot = tmp_path / "demo.csv", tmp_path / "dmp.png"
     result = runner.invoke(app, ["demo", "--out", str(out), "--plot", str(plot)])
     assert result.exit_code == 0, result.output
-    assert out.read_text(encoding="utf-8") == SHIPPED_DEMONSTRATION.read_text(encoding="utf-8")
+    # Equal to 1e-12 m rather than byte for byte: the last printed digit of a float64 moves
+    # with the BLAS kernel numpy picks on this CPU (seen: 1 ulp on 1.28 s of 451 samples).
+    regenerated = np.loadtxt(out, delimiter=",", skiprows=1)
+    shipped = np.loadtxt(SHIPPED_DEMONSTRATION, delimiter=",", skiprows=1)
+    assert regenerated.shape == shipped.shape
+    np.testing.assert_allclose(regenerated, shipped, rtol=0, atol=1e-12)
     assert plot.stat().st_size > 10_000
 
 

@@ -1,4 +1,4 @@
-"""Tests for learners.demonstration: file formats, validation and the synthetic joystick demo."""
+"""Tests for peg_env.demonstration: file formats, validation and the synthetic joystick demo."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from learners.demonstration import (
+from peg_env.demonstration import (
     Demonstration,
     load_demonstration,
     make_joystick_demonstration,

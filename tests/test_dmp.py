@@ -1,12 +1,12 @@
-"""Tests for learners.dmp: reproduction, goal generalisation, degenerate goals, cross-check."""
+"""Tests for peg_env.dmp: reproduction, goal generalisation, degenerate goals, cross-check."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from learners.demonstration import make_joystick_demonstration
-from learners.dmp import DMP, FORMULATIONS, motion_extent, shape_error
+from peg_env.demonstration import make_joystick_demonstration
+from peg_env.dmp import DMP, FORMULATIONS, motion_extent, shape_error
 
 START = np.array([0.40, 0.10, 0.30])
 GOAL = np.array([0.55, 0.05, 0.15])
