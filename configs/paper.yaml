@@ -1,60 +1,64 @@
-# pih configuration: SI units; each key's comment gives its unit and meaning.
+# configs/paper.yaml: a commented dump of pih's built-in defaults, the paper's parameters.
+# The defaults are the dataclasses in peg_env/config.py; pih reads this file only when it is
+# passed as --config. tests/test_config.py keeps it equal to the dump; regenerate it with
+#   python -c "from peg_env.config import dump_defaults; dump_defaults('configs/paper.yaml')"
+# pih configuration, SI units (m, N, N·m, s); each key's comment: [unit] meaning.
 geometry:
-  peg_radius_m: 0.01  # m, paper: 20 mm peg
-  radial_clearance_m: 0.001  # m, hole radius minus peg radius (paper: 22 mm hole)
-  peg_length_m: 0.05  # m, peg length below the F/T sensor site
-  peg_mass_kg: 0.1  # kg, peg mass (weight tared away by the sensor)
-  hole_depth_m: 0.025  # m, from the top surface to the hole floor
-  chamfer_m: 0.0  # m, 45-degree chamfer leg on the hole's rim (0 = sharp edge)
-  ring_segments: 48  # count, convex wall wedges around the bore (multiple of 4)
-  surface_outer_radius_m: 0.045  # m, outer radius of the flat top surface
-  friction: 0.3  # 1, Coulomb sliding friction coefficient peg/hole
+  peg_radius_m: 0.01  # [m] peg radius (paper: 20 mm peg); > 0
+  radial_clearance_m: 0.001  # [m] hole radius minus peg radius (paper: 22 mm hole); > 0
+  peg_length_m: 0.05  # [m] peg length below the F/T sensor site; > 0
+  peg_mass_kg: 0.1  # [kg] peg mass (weight tared away by the sensor); > 0
+  hole_depth_m: 0.025  # [m] from the top surface to the hole floor; > 0
+  chamfer_m: 0.0  # [m] 45-degree chamfer leg on the hole's rim (0 = sharp edge); >= 0
+  ring_segments: 48  # [count] convex wall wedges around the bore; >= 8 and a multiple of 4
+  surface_outer_radius_m: 0.045  # [m] outer radius of the flat top surface; > 0
+  friction: 0.3  # [1] Coulomb sliding friction coefficient peg/hole; >= 0
 wrist:
-  stiffness_n_per_m: [10000.0, 10000.0, 2000.0]  # N/m, Kx Ky Kz
-  rotational_stiffness_nm_per_rad: 20000.0  # N·m/rad, each axis; stiff vs contact
-  damping_ratio: 1.0  # 1, of each translational and rotational axis (1 = critical)
-  flange_mass_kg: 0.5  # kg, apparent mass of the arm at the flange
-  rotational_armature_kg_m2: 0.01  # kg·m², apparent rotational inertia of the arm
-  control_rate_hz: 280.0  # Hz, paper: the robot's default control rate
-  substeps: 4  # count, physics steps per control tick (timestep = 1/(rate*substeps))
+  stiffness_n_per_m: [10000.0, 10000.0, 2000.0]  # [N/m] Kx Ky Kz
+  rotational_stiffness_nm_per_rad: 20000.0  # [N·m/rad] each axis; stiff vs contact; > 0
+  damping_ratio: 1.0  # [1] of each translational and rotational axis (1 = critical); > 0
+  flange_mass_kg: 0.5  # [kg] apparent mass of the arm at the flange; > 0
+  rotational_armature_kg_m2: 0.01  # [kg·m²] apparent rotational inertia of the arm; >= 0
+  control_rate_hz: 280.0  # [Hz] paper: the robot's default control rate; > 0
+  substeps: 4  # [count] physics steps per control tick (timestep = 1/(rate*substeps)); >= 1
 contact:
-  solref_timeconst_s: 0.002  # s, contact spring time constant (>= 2 timesteps)
-  solref_dampratio: 1.0  # 1, contact damping ratio
-  solimp: [0.95, 0.99, 0.0005]  # 1, 1, m: dmin, dmax, width
-  impratio: 1.0  # 1, frictional-to-normal impedance ratio (elliptic cones)
-  margin_m: 0.0  # m, contact detection margin
-  ccd_tolerance: 1.0e-10  # m, convex collider tolerance (1e-6 gave bogus deep contacts)
-  ccd_iterations: 200  # count, convex collider iteration cap
+  solref_timeconst_s: 0.002  # [s] contact spring time constant (>= 2 timesteps); > 0
+  solref_dampratio: 1.0  # [1] contact damping ratio; > 0
+  solimp: [0.95, 0.99, 0.0005]  # [1, 1, m] solver impedance dmin, dmax, width
+  impratio: 1.0  # [1] frictional-to-normal impedance ratio (elliptic cones); >= 1
+  margin_m: 0.0  # [m] contact detection margin; >= 0
+  ccd_tolerance: 1.0e-10  # [m] convex collider tolerance (1e-6 gave bogus deep contacts); > 0
+  ccd_iterations: 200  # [count] convex collider iteration cap; >= 1
 sensor:
-  force_noise_std_n: 0.0  # N, Gaussian noise per force component
-  torque_noise_std_nm: 0.0  # N·m, Gaussian noise per torque component
-  lowpass_cutoff_hz: 0.0  # Hz, first-order low-pass cutoff (0 = no filter)
+  force_noise_std_n: 0.0  # [N] Gaussian noise per force component; >= 0
+  torque_noise_std_nm: 0.0  # [N·m] Gaussian noise per torque component; >= 0
+  lowpass_cutoff_hz: 0.0  # [Hz] first-order low-pass cutoff (0 = no filter); >= 0
 gac:
-  approach_speed_m_per_s: 0.02  # m/s, reference velocity v along the approach axis
-  gamma: 0.5  # 1, discount of the force integral, in (0, 1)
-  accommodation_gain_m_per_n_s: 0.002  # m/(N·s), K_a on the approach axis
-  all_axes: false  # GAC on x, y, z instead of z only (rotation stays stiff)
+  approach_speed_m_per_s: 0.02  # [m/s] reference velocity v along the approach axis; > 0
+  gamma: 0.5  # [1] discount of the force integral; in the open interval (0, 1)
+  accommodation_gain_m_per_n_s: 0.002  # [m/(N·s)] K_a on the approach axis; > 0
+  all_axes: false  # [bool] GAC on x, y, z instead of z only (rotation stays stiff)
 probe:
-  hover_height_m: 0.002  # m, peg tip above the top surface at the probe start
-  convergence_window_s: 0.15  # s, window of the quasi-steady test and wrench mean
-  force_tolerance_n: 0.01  # N, max drift of each force's half-window mean
-  torque_tolerance_nm: 0.0002  # N·m, max drift of each moment's half-window mean
-  min_contact_force_n: 0.5  # N, |Fz| needed before a probe can count as converged
-  settle_time_constants: 5.0  # 1, GAC time constants in contact before convergence
-  timeout_s: 30.0  # s, time cap of one probe (the paper recorded 30 s)
-  move_speed_m_per_s: 0.05  # m/s, speed of retract and lateral repositioning moves
-  settle_time_s: 0.05  # s, dwell after a repositioning move before probing
+  hover_height_m: 0.002  # [m] peg tip above the top surface at the probe start; > 0
+  convergence_window_s: 0.15  # [s] window of the quasi-steady test and wrench mean; > 0
+  force_tolerance_n: 0.01  # [N] max drift of each force's half-window mean; > 0
+  torque_tolerance_nm: 0.0002  # [N·m] max drift of each moment's half-window mean; > 0
+  min_contact_force_n: 0.5  # [N] |Fz| needed before a probe can count as converged; > 0
+  settle_time_constants: 5.0  # [1] GAC time constants in contact before convergence; >= 0
+  timeout_s: 30.0  # [s] time cap of one probe (the paper recorded 30 s); > 0
+  move_speed_m_per_s: 0.05  # [m/s] speed of retract and lateral repositioning moves; > 0
+  settle_time_s: 0.05  # [s] dwell after a repositioning move before probing; >= 0
 episode:
-  offset_range_m: 0.01  # m, estimation error drawn from U[-r, r]^2 (paper: r = R)
-  max_action_m: 0.01  # m, bound of each lateral correction component per step
-  max_probes: 10  # count, paper: at most 10 attempts
-  divergence_limit_m: 0.015  # m, paper: fail beyond 15 mm from the true hole
-  insertion_depth_m: 0.005  # m, peg tip this far below the top surface = inserted
-  probe_cost: 0.01  # 1, reward subtracted per probe (insertion gives +1)
-  observe_correction: false  # append accumulated correction (m) and probe index
+  offset_range_m: 0.01  # [m] estimation error drawn from U[-r, r]^2 (paper: r = R); >= 0
+  max_action_m: 0.01  # [m] bound of each lateral correction component per step; > 0
+  max_probes: 10  # [count] paper: at most 10 attempts; >= 1
+  divergence_limit_m: 0.015  # [m] paper: fail beyond 15 mm from the true hole; > 0
+  insertion_depth_m: 0.005  # [m] peg tip this far below the top surface = inserted; > 0
+  probe_cost: 0.01  # [1] reward subtracted per probe (insertion gives +1)
+  observe_correction: false  # [bool] append accumulated correction (m) and probe index to the observation
 approach:
-  mode: dmp  # -, "dmp": follow the DMP from the start; "hover": begin at rest there
-  demonstration: ''  # path, CSV/npz demonstration ("" = the one shipped with pih)
-  start_xyz_m: [-0.1, 0.08, 0.15]  # m, flange start, world
-  start_jitter_m: 0.0  # m, start drawn uniformly within ± this on each axis
-  duration_s: 0.0  # s, DMP duration (0 = the demonstration's own)
+  mode: dmp  # [choice] "dmp": follow the DMP from the start; "hover": begin at rest there; one of ('dmp', 'hover')
+  demonstration: ''  # [path] CSV/npz demonstration ("" = the one shipped with pih)
+  start_xyz_m: [-0.1, 0.08, 0.15]  # [m] flange start, world frame (above the hover pose)
+  start_jitter_m: 0.0  # [m] start drawn uniformly within ± this on each axis; >= 0
+  duration_s: 0.0  # [s] DMP duration (0 = the demonstration's own); >= 0
