@@ -10,10 +10,15 @@ import typer
 
 app = typer.Typer(help="Force-guided peg-in-hole insertion after Jha et al. (2022): simulate "
                        "GAC probes, learn from demonstration, train GP policies, evaluate.",
-                  no_args_is_help=True, add_completion=False)
+                  no_args_is_help=True, add_completion=False,
+                  # plain click output: an error is one "Error: ..." line, never a boxed or
+                  # wrapped message, and never a traceback
+                  rich_markup_mode=None, pretty_exceptions_enable=False)
 
 ConfigOption = Annotated[Path | None, typer.Option(
-    "--config", "-c", help="YAML config (default: the paper's parameters, configs/paper.yaml).",
+    "--config", "-c", help="YAML config overriding the built-in defaults, which are the paper's "
+                           "parameters (`pih config` prints them; configs/paper.yaml is a "
+                           "commented dump of them).",
     exists=True, dir_okay=False)]
 SetOption = Annotated[list[str] | None, typer.Option(
     "--set", help="Override one config key, KEY=VALUE (YAML value), e.g. --set gamma=0.4. "
@@ -73,12 +78,17 @@ def probe(
 
     resolved = _config(config, set_)
     env = PegInHoleEnv(resolved)
-    result = run_probe(env, (dx, dy))
+    try:
+        result = run_probe(env, (dx, dy))
+    except ValueError as exc:
+        raise typer.BadParameter(f"--dx/--dy: {exc}") from None
     units = ["N"] * 3 + ["N·m"] * 3
     for name, value, unit in zip(WRENCH_LABELS, result.wrench, units, strict=True):
         typer.echo(f"{name:>3} = {value:+.5f} {unit}")
     typer.echo(f"converged={result.converged} inserted={result.inserted} "
                f"duration={result.duration_s:.3f} s peak_force={result.peak_force_n:.3f} N")
+    if result.off_surface:
+        typer.echo("the peg went past the edge of the plate (it was never above the surface)")
     typer.echo(f"GAC closed form v(1-γ)/K_a = {gac_steady_force_n(resolved):.4f} N")
     if plot is not None:
         from learners.analysis import gac_figure
@@ -166,11 +176,28 @@ def collect_command(
         raise typer.BadParameter(str(exc)) from exc
     except KeyboardInterrupt:
         bar.close()
-        typer.echo(f"interrupted; finished chunks are kept. Resume with: pih collect --out {out} "
-                   f"--n {n} --seed {seed} --resume", err=True)
+        typer.echo("interrupted; finished chunks are kept. Resume with: "
+                   + _resume_command(out, n, seed, traces, chunk_size, config, set_), err=True)
         raise typer.Exit(130) from None
     bar.close()
     typer.echo(f"wrote {path}: {n} probes in {time.perf_counter() - start:.1f} s")
+
+
+def _resume_command(out: Path, n: int, seed: int, traces: bool, chunk_size: int,
+                    config: Path | None, sets: list[str] | None) -> str:
+    """The exact `pih collect` command that finishes an interrupted collection: every option
+    that shapes the plan (size, seed, traces, chunk size, config, overrides) is repeated."""
+    import shlex
+
+    words = ["pih", "collect", "--out", str(out), "--n", str(n), "--seed", str(seed),
+             "--chunk-size", str(chunk_size)]
+    if traces:
+        words.append("--traces")
+    if config is not None:
+        words += ["--config", str(config)]
+    for pair in sets or []:
+        words += ["--set", pair]
+    return shlex.join([*words, "--resume"])
 
 
 @app.command()

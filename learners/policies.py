@@ -147,11 +147,14 @@ class GPRegressionPolicy(_CorrectAfterFirstProbe):
 
 
 class SpiralSearchPolicy:
-    """The industrial baseline: slide over the surface along an Archimedean spiral under the
-    GAC until the peg drops in (continuous contact motion, see `Prober.spiral`).
+    """The industrial baseline: probe at the estimate, then slide over the surface along an
+    Archimedean spiral r = pitch·θ/2π around it under the GAC until the peg drops in.
 
-    It does not fit the probe-per-step interface, so it runs its own episode loop over the same
-    env physics; compare it with the others in simulated time to insertion, not in probes.
+    It does not fit the probe-per-step interface, so it runs its own episode loop: one
+    `env.step((0, 0))`, then one `env.unwrapped.slide(path)`; compare it with the others in
+    simulated time to insertion, not in probes. Failure reasons are the env's ("diverged",
+    "unstable", ...) or the spiral's own: "unconverged" (the first probe never settled on the
+    surface), "max_radius" (the spiral reached `max_radius_m`) and "timeout".
     """
 
     name = "spiral"
@@ -171,26 +174,34 @@ class SpiralSearchPolicy:
     def act(self, obs: NDArray[np.float32], info: dict[str, Any]) -> NDArray[np.float64]:
         raise TypeError("SpiralSearchPolicy runs whole episodes: use run_episode(env, obs, info)")
 
+    def path(self, dt_s: float) -> tuple[NDArray[np.float64], str]:
+        """Spiral offsets (T, 2) in m, one per control tick at constant path speed, and the
+        reason it ends ("max_radius" or "timeout")."""
+        b = self.pitch_m / (2 * np.pi)
+        theta, points = 0.0, []
+        for _ in range(max(1, round(self.timeout_s / dt_s))):
+            radius = b * theta
+            theta += self.speed_m_per_s * dt_s / np.hypot(radius, b)
+            radius = b * theta
+            if radius > self.max_radius_m:
+                return np.array(points or [[0.0, 0.0]]), "max_radius"
+            points.append((radius * np.cos(theta), radius * np.sin(theta)))
+        return np.array(points), "timeout"
+
     def run_episode(self, env: Any, obs: NDArray[np.float32],
                     info: dict[str, Any]) -> dict[str, Any]:
         """Probe at the estimate, then spiral out; return the episode's final info."""
-        from peg_env.physics import SimulationUnstable
-
+        _, _, terminated, truncated, info = env.step(np.zeros(2))
+        if terminated or truncated:
+            return info
+        if not info["converged"]:
+            return {**info, "failure": "unconverged"}
         unwrapped = env.unwrapped
-        try:
-            result = unwrapped.prober.spiral(unwrapped.np_random, self.pitch_m,
-                                             self.speed_m_per_s, self.max_radius_m,
-                                             self.timeout_s)
-            failure = None if result.inserted else (
-                "diverged" if result.duration_s < self.timeout_s else "timeout")
-            inserted, peak = result.inserted, result.peak_force_n
-        except SimulationUnstable:
-            inserted, peak, failure = False, 0.0, "unstable"
-        info = dict(info)
-        info.update(inserted=inserted, probes=1, peak_force=peak, failure=failure,
-                    sim_time=unwrapped.physics.time_s,
-                    offset=unwrapped.prober.commanded[:2] - info["hole_xy"])
-        return info
+        offsets, end = self.path(unwrapped.config.wrist.control_dt_s)
+        _, _, terminated, truncated, info = unwrapped.slide(offsets)
+        if terminated or truncated:
+            return info
+        return {**info, "failure": end}
 
 
 POLICY_NAMES = ("lfd", "gp-sign", "gp-regression", "spiral")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +18,9 @@ from .probe import Prober, ProbeResult
 from .sensor import WrenchSensor
 
 WRENCH_LABELS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
+# Failures that are terminal states of the task (the paper declares failure there), as opposed
+# to limits of an episode or of the simulator, which truncate it.
+TERMINAL_FAILURES = ("diverged", "off_surface")
 
 
 class PegInHoleEnv(gym.Env):
@@ -61,22 +65,41 @@ class PegInHoleEnv(gym.Env):
     is tared there. Reset never probes; the returned observation is the free-space wrench.
 
     ## Episode end
-    `terminated` on insertion (peg tip `episode.insertion_depth_m` below the top surface).
-    `truncated` after `episode.max_probes` probes, when the commanded position is more than
-    `episode.divergence_limit_m` from the true hole, or when MuJoCo reports an instability.
+    Gymnasium's terminated means a terminal state of the task (the MDP), good or bad; truncated
+    means the episode was cut short for a reason outside the task's dynamics.
+    - `terminated` on insertion: the peg tip `episode.insertion_depth_m` below the top surface
+      with its axis in the bore (within the radial clearance of the hole's axis, plus 0.1 mm of
+      admitted contact penetration).
+    - `terminated`, `failure="diverged"`: the commanded position is more than
+      `episode.divergence_limit_m` from the true hole (the paper declares failure there). Checked
+      after the lateral move, before probing: such a step does not probe.
+    - `terminated`, `failure="off_surface"`: the tip passed the insertion depth outside the
+      bore (the peg went past the plate's edge; only possible with a large divergence limit).
+    - `truncated`, `failure="max_probes"`: `episode.max_probes` probes without insertion (a
+      budget, not a state of the task).
+    - `truncated`, `failure="unstable"`: MuJoCo reported an instability (bad qacc/qpos/qvel, full
+      contact or constraint buffer) or a non-finite state; the observation stays the last
+      finite one and `info["unstable_reason"]` says what happened.
 
     ## Info
     | key | meaning | unit |
     |---|---|---|
     | offset | commanded peg position minus true hole position, x y (privileged) | m |
-    | probes | probes done this episode | 1 |
+    | probes | probes (and slides) done this episode | 1 |
     | inserted | peg inserted | bool |
     | converged | last probe reached a quasi-steady wrench | bool |
     | peak_force | largest contact force magnitude seen this episode | N |
     | sim_time | simulated time since reset | s |
-    | failure | None, "max_probes", "diverged" or "unstable" | - |
+    | failure | None, "diverged", "off_surface", "max_probes" or "unstable" | - |
     | action_clipped | the last action was outside the bounds and was clipped | bool |
     | hole_xy, estimate_xy | true hole position and the estimate the episode started from | m |
+    | approach_time | simulated time the approach at reset took (DMP, or 3 ticks in "hover") | s |
+    | approach_contacts | control ticks of the approach with the peg in contact (0 when clean) | 1 |
+    | unstable_reason | (only after an instability) MuJoCo's warning names and the time | - |
+
+    ## Continuous motion
+    `env.unwrapped.slide(lateral_offsets_m)` runs a lateral path under the GAC without
+    retracting (spiral search uses it); see its docstring.
 
     ## Arguments
     `gym.make("PegInHole-v0", config=PATH_OR_DICT, render_mode=None, **overrides)`: any config
@@ -136,35 +159,53 @@ class PegInHoleEnv(gym.Env):
         self._last_obs = self._observe(self.prober.read(self.np_random))
         if self.render_mode == "human":
             self.render()
-        return self._last_obs, self._info()
+        return self._last_obs.copy(), self._info()
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
-        if self._done:
-            raise RuntimeError("step() called on a finished episode; call reset() first")
+        self._require_running("step")
         correction = self._validate_action(action)
-        reward = 0.0
-        try:
+
+        def one_probe() -> ProbeResult | None:
             self._retract_if_in_contact()
             self._move_laterally(correction)
-            if self._diverged():
-                self._failure = "diverged"
-            else:
-                result = self.prober.probe(self.np_random)
-                self._record_probe(result)
-                reward -= self.config.episode.probe_cost
-                if result.inserted:
-                    reward += 1.0
-                elif self._probes >= self.config.episode.max_probes:
-                    self._failure = "max_probes"
-        except SimulationUnstable as exc:
-            self._failure = "unstable"
-            self._unstable_reason = str(exc)
-        terminated = self._inserted
-        truncated = self._failure is not None
-        self._done = terminated or truncated
-        if self.render_mode == "human":
-            self.render()
-        return self._last_obs, reward, terminated, truncated, self._info()
+            return None if self._diverged() else self.prober.probe(self.np_random)
+
+        return self._run_motion(one_probe)
+
+    def slide(self, lateral_offsets_m: Any, lateral_hold_depth_m: float | None = None
+              ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        """Continuous lateral motion under the GAC, for search policies (spiral search).
+
+        `lateral_offsets_m` (T, 2) is the commanded x, y, relative to the current commanded
+        position, one row per control tick (`wrist.control_rate_hz`). Unlike `step` nothing
+        retracts: a peg left resting on the surface by the last probe slides on it, the GAC
+        still holding the contact force (the path's increments are Eq. (1)'s lateral
+        reference increments), and a peg in free space descends as it moves. Once the tip is
+        `lateral_hold_depth_m` (default: a quarter of `episode.insertion_depth_m`) below the
+        surface the lateral motion stops and the descent finishes. Ends on insertion, on
+        divergence, past the plate's edge, or when the path runs out. Counts as one probe;
+        returns what `step` returns, the observation being the last (not quasi-static) wrench.
+        """
+        self._require_running("slide")
+        path = np.asarray(lateral_offsets_m, dtype=float)
+        if path.ndim != 2 or path.shape[1] != 2 or len(path) == 0:
+            raise ValueError(f"lateral_offsets_m must have shape (T, 2) with T >= 1 (metres), "
+                             f"got shape {np.shape(lateral_offsets_m)}")
+        if not np.all(np.isfinite(path)):
+            raise ValueError("lateral_offsets_m must be finite")
+        hold = (0.25 * self.config.episode.insertion_depth_m if lateral_hold_depth_m is None
+                else float(lateral_hold_depth_m))
+        if not 0 < hold <= self.config.episode.insertion_depth_m:
+            raise ValueError(f"lateral_hold_depth_m must lie in (0, insertion_depth_m = "
+                             f"{self.config.episode.insertion_depth_m}] m, got {hold}")
+
+        def one_slide() -> ProbeResult:
+            before = self.prober.commanded[:2].copy()
+            result = self.prober.slide(self.np_random, path, hold)
+            self._correction += self.prober.commanded[:2] - before
+            return result
+
+        return self._run_motion(one_slide)
 
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode is None:
@@ -208,7 +249,11 @@ class PegInHoleEnv(gym.Env):
         self.prober.move_to(hover, self.np_random)
 
     def _validate_action(self, action: Any) -> NDArray[np.float64]:
-        a = np.asarray(action, dtype=float).reshape(-1)
+        try:
+            a = np.asarray(action, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise ValueError(f"action must be 2 numbers (dx, dy) in metres, got {action!r}"
+                             ) from None
         if a.shape != (2,):
             raise ValueError(f"action must have 2 entries (dx, dy) in metres, got shape "
                              f"{np.shape(action)}")
@@ -235,6 +280,38 @@ class PegInHoleEnv(gym.Env):
     def _diverged(self) -> bool:
         offset = self.prober.commanded[:2] - self._hole_xy
         return bool(np.linalg.norm(offset) > self.config.episode.divergence_limit_m)
+
+    def _run_motion(self, motion: Callable[[], ProbeResult | None]
+                    ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        """Run one probe or slide (None: it never started, the peg had diverged) and judge the
+        episode: terminated on a terminal state of the task (inserted, or failed: diverged,
+        past the plate), truncated on a limit (max_probes) or a broken simulation."""
+        reward = 0.0
+        try:
+            result = motion()
+            if result is None or result.diverged:
+                self._failure = "diverged"
+            if result is not None:
+                self._record_probe(result)
+                reward += (1.0 if result.inserted else 0.0) - self.config.episode.probe_cost
+                if result.off_surface:
+                    self._failure = "off_surface"
+                elif self._failure is None and not result.inserted \
+                        and self._probes >= self.config.episode.max_probes:
+                    self._failure = "max_probes"
+        except SimulationUnstable as exc:
+            self._failure = "unstable"
+            self._unstable_reason = str(exc)
+        terminated = self._inserted or self._failure in TERMINAL_FAILURES
+        truncated = not terminated and self._failure is not None
+        self._done = terminated or truncated
+        if self.render_mode == "human":
+            self.render()
+        return self._last_obs.copy(), reward, terminated, truncated, self._info()
+
+    def _require_running(self, method: str) -> None:
+        if self._done:
+            raise RuntimeError(f"{method}() called on a finished episode; call reset() first")
 
     def _record_probe(self, result: ProbeResult) -> None:
         self._probes += 1
@@ -294,8 +371,11 @@ class PegInHoleEnv(gym.Env):
 
 
 def _xy_option(value: Any, name: str) -> NDArray[np.float64]:
-    xy = np.asarray(value, dtype=float).reshape(-1)
+    message = f"reset option {name!r} must be two finite numbers in metres, got {value!r}"
+    try:
+        xy = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError(message) from None
     if xy.shape != (2,) or not np.all(np.isfinite(xy)):
-        raise ValueError(f"reset option {name!r} must be two finite numbers in metres, "
-                         f"got {value!r}")
+        raise ValueError(message)
     return xy

@@ -109,6 +109,11 @@ class PegPhysics:
         """Height of the peg's bottom face centre above the hole's top surface (m)."""
         return float(self.data.site_xpos[self._site][2] - self.peg_length_m)
 
+    def peg_tip_xyz(self) -> NDArray[np.float64]:
+        """World position of the peg's bottom face centre (m), following the peg's tilt."""
+        axis = self.data.site_xmat[self._site].reshape(3, 3)[:, 2]
+        return self.data.site_xpos[self._site] - self.peg_length_m * axis
+
     def hole_xy(self) -> NDArray[np.float64]:
         return self.data.mocap_pos[self._mocap][:2].copy()
 

@@ -14,6 +14,7 @@ the remaining error to roughly tolerance × time constant / (window / 2).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,6 +36,8 @@ class ProbeResult:
     peak_force_n: float
     duration_s: float
     trace: dict[str, NDArray[np.float64]] | None = field(default=None, repr=False)
+    off_surface: bool = False  # tip passed the insertion depth outside the bore
+    diverged: bool = False  # a slide took the commanded position beyond the divergence limit
 
 
 class ConvergenceMonitor:
@@ -112,7 +115,8 @@ def noise_aware_tolerances(config: PegInHoleConfig, window: int) -> tuple[float,
 
 
 class Prober:
-    """Runs probes and moves on a `PegPhysics`, reading the wrench through a `WrenchSensor`."""
+    """Runs probes, slides and moves on a `PegPhysics`, reading the wrench through a
+    `WrenchSensor`. Every motion goes through one control loop (`_drive`)."""
 
     def __init__(self, config: PegInHoleConfig, physics: PegPhysics, sensor: WrenchSensor) -> None:
         self.config = config
@@ -129,13 +133,50 @@ class Prober:
         self.monitor = ConvergenceMonitor(window, force_tol, torque_tol, p.min_contact_force_n,
                                           int(np.ceil(settle)))
         self.insertion_z = -config.episode.insertion_depth_m
+        # The peg's axis is in the bore when it lies within the clearance of the hole's axis,
+        # plus the contact model's admitted penetration (< 0.1 mm, tests/test_physics.py).
+        self.bore_tolerance_m = config.geometry.radial_clearance_m + 1e-4
         self.commanded = np.zeros(6)
+        self.descent: GeneralizedAccommodationController | StiffnessFollower | None = None
 
     def read(self, rng: np.random.Generator) -> NDArray[np.float64]:
         return self.sensor.read(self.physics.raw_wrench(), rng)
 
-    def inserted(self) -> bool:
+    def below_insertion_depth(self) -> bool:
         return self.physics.peg_tip_z() <= self.insertion_z
+
+    def in_bore(self) -> bool:
+        """Peg tip axis within the clearance of the hole's axis (a peg that drops past the
+        plate's edge is below the surface too, but not inserted)."""
+        offset = self.physics.peg_tip_xyz()[:2] - self.physics.hole_xy()
+        return bool(np.hypot(*offset) <= self.bore_tolerance_m)
+
+    def inserted(self) -> bool:
+        return self.below_insertion_depth() and self.in_bore()
+
+    def _drive(self, ticks: int, rng: np.random.Generator,
+               command: Callable[[NDArray[np.float64]], bool],
+               judge: Callable[[NDArray[np.float64]], bool] | None = None,
+               wrench: NDArray[np.float64] | None = None, peak_n: float = 0.0
+               ) -> tuple[NDArray[np.float64], float]:
+        """The one control loop of every motion. Per tick: `command(latest_reading)` writes
+        `self.commanded` (False: stop before stepping); the wrist is commanded, the physics
+        ticks, the sensor is read and the peak contact force tracked, so no motion can hide a
+        force spike; then `judge(reading)` may end the motion (True: stop).
+        Returns the last reading and the peak force (N)."""
+        if wrench is None:
+            wrench = np.zeros(6)
+        for _ in range(ticks):
+            if not command(wrench):
+                break
+            self.physics.command(self.commanded)
+            self.physics.tick()
+            wrench = self.read(rng)
+            peak_n = max(peak_n, float(np.linalg.norm(wrench[:3])))
+            if judge is not None and judge(wrench):
+                break
+        self.physics.check()
+        return wrench, peak_n
 
     def move_to(self, target: NDArray[np.float64], rng: np.random.Generator) -> float:
         """Ramp the commanded pose linearly to `target` at the move speed, then dwell.
@@ -147,20 +188,22 @@ class Prober:
         distance = float(np.linalg.norm(target[:3] - start[:3]))
         ticks = max(1, int(np.ceil(distance / (p.move_speed_m_per_s * self.dt))))
         ticks += round(p.settle_time_s / self.dt)
-        peak = 0.0
-        for k in range(1, ticks + 1):
-            self.commanded = start + (target - start) * min(1.0, k * p.move_speed_m_per_s
-                                                            * self.dt / max(distance, 1e-12))
-            self.physics.command(self.commanded)
-            self.physics.tick()
-            peak = max(peak, float(np.linalg.norm(self.read(rng)[:3])))
+        per_tick = p.move_speed_m_per_s * self.dt / max(distance, 1e-12)
+        self.descent = None  # a repositioning move ends any descent
+        tick = iter(range(1, ticks + 1))
+
+        def ramp(_: NDArray[np.float64]) -> bool:
+            self.commanded = start + (target - start) * min(1.0, next(tick) * per_tick)
+            return True
+
+        _, peak = self._drive(ticks, rng, ramp)
         self.commanded = target.copy()
-        self.physics.check()
         return peak
 
     def follow(self, path_xyz: NDArray[np.float64]) -> int:
         """Command one position per control tick (rotation held at zero); returns the number
-        of ticks with the peg in contact, which a clean approach keeps at zero."""
+        of ticks with the peg in contact, which a clean approach keeps at zero. The sensor is
+        not read (nor its noise drawn): the approach happens before the tare."""
         contact_ticks = 0
         for point in path_xyz:
             self.commanded[:3] = point
@@ -169,104 +212,111 @@ class Prober:
             self.physics.tick()
             contact_ticks += self.physics.peg_contacts() > 0
         self.physics.check()
+        self.descent = None
         return contact_ticks
 
-    def probe(self, rng: np.random.Generator, controller: str = "gac",
-              duration_s: float | None = None, record: bool = False) -> ProbeResult:
-        """Descend under the GAC (or the plain stiffness follower, for comparison).
-
-        With `duration_s` the probe runs exactly that long (no early stop on convergence),
-        which the convergence plots and the follower contrast need.
-        """
-        cfg = self.config
-        step = np.array([0.0, 0.0, -cfg.gac.approach_speed_m_per_s * self.dt])
+    def _new_descent(self, controller: str = "gac"
+                     ) -> GeneralizedAccommodationController | StiffnessFollower:
         law: GeneralizedAccommodationController | StiffnessFollower
         if controller == "gac":
-            law = GeneralizedAccommodationController(cfg.gac.gamma, self.gac_gain, self.dt)
+            law = GeneralizedAccommodationController(self.config.gac.gamma, self.gac_gain,
+                                                     self.dt)
         elif controller == "stiffness":
             law = StiffnessFollower()
         else:
             raise ValueError(f"controller must be 'gac' or 'stiffness', got {controller!r}")
         law.reset(self.commanded[:3])
-        self.law = law  # kept so a spiral search can continue the same controller
+        self.descent = law
+        return law
+
+    def _descent_increment(self) -> NDArray[np.float64]:
+        return np.array([0.0, 0.0, -self.config.gac.approach_speed_m_per_s * self.dt])
+
+    def probe(self, rng: np.random.Generator, controller: str = "gac",
+              duration_s: float | None = None, record: bool = False) -> ProbeResult:
+        """Descend under the GAC (or the plain stiffness follower, for comparison).
+
+        Ends when the wrench is quasi-steady, the peg tip passes the insertion depth (in the
+        bore: inserted; elsewhere: it went past the plate's edge), or at the time cap. With
+        `duration_s` the probe runs exactly that long (no early stop), which the convergence
+        plots and the follower contrast need.
+        """
+        law = self._new_descent(controller)
+        step = self._descent_increment()
         self.monitor.reset()
-        limit_s = cfg.probe.timeout_s if duration_s is None else duration_s
-        ticks = max(1, round(limit_s / self.dt))
+        limit_s = self.config.probe.timeout_s if duration_s is None else duration_s
         t0 = self.physics.time_s
-        trace = _Trace(ticks) if record else None
-        wrench = self.read(rng)
-        peak = float(np.linalg.norm(wrench[:3]))
-        converged = inserted = False
-        for _ in range(ticks):
+        trace = _Trace(max(1, round(limit_s / self.dt))) if record else None
+        state = {"converged": False, "below": False}
+
+        def descend(wrench: NDArray[np.float64]) -> bool:
             self.commanded[:3] = law.update(step, wrench[:3])
-            self.physics.command(self.commanded)
-            self.physics.tick()
-            wrench = self.read(rng)
-            peak = max(peak, float(np.linalg.norm(wrench[:3])))
+            return True
+
+        def judge(wrench: NDArray[np.float64]) -> bool:
             if trace is not None:
                 trace.add(self.physics.time_s - t0, wrench, self.commanded[2],
                           self.physics.peg_tip_z())
-            converged = self.monitor.update(wrench)
-            inserted = self.inserted()
-            if duration_s is None and (converged or inserted):
-                break
-        self.physics.check()
+            state["converged"] = self.monitor.update(wrench)
+            state["below"] = self.below_insertion_depth()
+            return duration_s is None and (state["converged"] or state["below"])
+
+        wrench = self.read(rng)
+        wrench, peak = self._drive(max(1, round(limit_s / self.dt)), rng, descend, judge,
+                                   wrench, float(np.linalg.norm(wrench[:3])))
+        inserted = state["below"] and self.in_bore()
         quasi_static = self.monitor.mean() if self.monitor.full and not inserted else wrench
-        return ProbeResult(wrench=quasi_static, converged=converged, inserted=inserted,
+        return ProbeResult(wrench=quasi_static, converged=state["converged"], inserted=inserted,
                            peak_force_n=peak, duration_s=self.physics.time_s - t0,
-                           trace=trace.arrays() if trace is not None else None)
+                           trace=trace.arrays() if trace is not None else None,
+                           off_surface=state["below"] and not inserted)
 
+    def slide(self, rng: np.random.Generator, lateral_offsets_m: NDArray[np.float64],
+              lateral_hold_depth_m: float) -> ProbeResult:
+        """Continuous lateral motion under the GAC: the descent that the last probe left in
+        contact goes on (or a new one starts), and the reference of x, y follows
+        `lateral_offsets_m` (T, 2), one row per control tick, relative to the commanded
+        position at the start: in Eq. (1) its increments are the lateral Δx_r, so the GAC keeps
+        the contact force bounded while the peg slides over the surface.
 
-    def spiral(self, rng: np.random.Generator, pitch_m: float, speed_m_per_s: float,
-               max_radius_m: float, timeout_s: float) -> ProbeResult:
-        """Spiral search, the industrial baseline: after a GAC probe has settled on the
-        surface, slide the commanded position along an Archimedean spiral r = pitch·θ/2π
-        around the contact point at constant path speed, the GAC still holding the contact
-        force, until the peg drops in, the spiral passes `max_radius_m`, the commanded position
-        is further than `episode.divergence_limit_m` from the true hole, or `timeout_s`.
-
-        Once the peg tip has dropped below the surface by a quarter of the insertion depth
-        the lateral motion stops and the GAC finishes the descent.
+        Once the tip is `lateral_hold_depth_m` below the surface the lateral reference stops
+        (a peg entering the bore is not dragged sideways) and the descent finishes. Ends on
+        insertion, when the tip passes the insertion depth outside the bore, when the
+        commanded position is further than `episode.divergence_limit_m` from the true hole, or
+        when the path runs out. The wrench reported is the last reading (not quasi-static).
         """
-        if pitch_m <= 0 or speed_m_per_s <= 0 or max_radius_m <= 0:
-            raise ValueError("pitch, speed and max radius must be > 0")
-        start_time = self.physics.time_s
-        first = self.probe(rng)
-        if first.inserted or not first.converged:
-            return first
-        law = self.law
-        step = np.array([0.0, 0.0, -self.config.gac.approach_speed_m_per_s * self.dt])
-        centre = self.commanded[:2].copy()
-        b = pitch_m / (2 * np.pi)
-        theta = 0.0
-        peak = first.peak_force_n
-        dropping_z = 0.25 * self.insertion_z
-        divergence_limit = self.config.episode.divergence_limit_m
-        wrench = first.wrench
-        sliding, inserted = True, False
-        for _ in range(max(1, round(timeout_s / self.dt))):
-            if sliding:
-                radius = b * theta
-                theta += speed_m_per_s * self.dt / np.hypot(radius, b)
-                radius = b * theta
-                self.commanded[:2] = centre + radius * np.array([np.cos(theta), np.sin(theta)])
-                if radius > max_radius_m or np.linalg.norm(
-                        self.commanded[:2] - self.physics.hole_xy()) > divergence_limit:
-                    break
-            self.commanded[:3] = np.r_[self.commanded[:2], law.update(step, wrench[:3])[2]]
-            law.commanded_[:2] = self.commanded[:2]
-            self.physics.command(self.commanded)
-            self.physics.tick()
-            wrench = self.read(rng)
-            peak = max(peak, float(np.linalg.norm(wrench[:3])))
-            tip = self.physics.peg_tip_z()
-            sliding = sliding and tip > dropping_z
-            if tip <= self.insertion_z:
-                inserted = True
-                break
-        self.physics.check()
-        return ProbeResult(wrench=wrench, converged=first.converged, inserted=inserted,
-                           peak_force_n=peak, duration_s=self.physics.time_s - start_time)
+        law = self.descent or self._new_descent()
+        step = self._descent_increment()
+        increments = np.diff(np.vstack([np.zeros(2), lateral_offsets_m]), axis=0)
+        hold_z = -lateral_hold_depth_m
+        limit = self.config.episode.divergence_limit_m
+        t0 = self.physics.time_s
+        state = {"below": False, "diverged": False, "holding": False}
+        tick = iter(increments)
+
+        def glide(wrench: NDArray[np.float64]) -> bool:
+            lateral = next(tick)
+            if state["holding"]:
+                lateral = np.zeros(2)
+            self.commanded[:3] = law.update(np.r_[lateral, step[2]], wrench[:3])
+            state["diverged"] = bool(np.linalg.norm(self.commanded[:2] - self.physics.hole_xy())
+                                     > limit)
+            return not state["diverged"]
+
+        def judge(_: NDArray[np.float64]) -> bool:
+            tip_z = self.physics.peg_tip_z()
+            state["holding"] = state["holding"] or tip_z <= hold_z
+            state["below"] = tip_z <= self.insertion_z
+            return state["below"]
+
+        wrench = self.read(rng)
+        wrench, peak = self._drive(len(increments), rng, glide, judge, wrench,
+                                   float(np.linalg.norm(wrench[:3])))
+        inserted = state["below"] and self.in_bore()
+        return ProbeResult(wrench=wrench, converged=False, inserted=inserted,
+                           peak_force_n=peak, duration_s=self.physics.time_s - t0,
+                           off_surface=state["below"] and not inserted,
+                           diverged=state["diverged"])
 
 
 class _Trace:

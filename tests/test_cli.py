@@ -25,10 +25,19 @@ def test_config_prints_units_and_applies_overrides() -> None:
     assert "gamma: 0.4" in result.output and "m/(N·s)" in result.output
 
 
+def assert_one_line_error(result: object, message: str) -> None:
+    """A CLI error is click's usage exit (2) with one "Error: ..." line naming the problem,
+    and no Python traceback."""
+    assert result.exit_code == 2, result.output
+    errors = [line for line in result.output.splitlines() if line.startswith("Error: ")]
+    assert len(errors) == 1 and message in errors[0], result.output
+    assert "Traceback" not in result.output
+    assert isinstance(result.exception, SystemExit)
+
+
 def test_bad_override_is_a_clear_error() -> None:
     result = runner.invoke(app, ["config", "--set", "gamma=2"])
-    assert result.exit_code != 0
-    assert "gac.gamma" in result.output
+    assert_one_line_error(result, "gac.gamma = 2.0 is invalid")
 
 
 def test_probe_prints_wrench_and_writes_plot(tmp_path: Path) -> None:
@@ -57,10 +66,11 @@ def test_demo_regenerates_the_shipped_demonstration(tmp_path: Path) -> None:
 
 def test_demo_plot_rejects_a_malformed_file(tmp_path: Path) -> None:
     bad = tmp_path / "bad.csv"
-    bad.write_text("t,x,y,z\n0,0,0,0\n1,0,0,nan\n", encoding="utf-8")
+    rows = [f"{0.01 * i},0,0,{'nan' if i == 7 else 0.001 * i}" for i in range(20)]
+    bad.write_text("t,x,y,z\n" + "\n".join(rows) + "\n", encoding="utf-8")
     result = runner.invoke(app, ["demo", "--plot", str(tmp_path / "p.png"),
                                  "--demonstration", str(bad)])
-    assert result.exit_code != 0
+    assert_one_line_error(result, "positions contain NaN or inf (first at sample 7)")
 
 
 def test_collect_train_evaluate_from_the_cli(tmp_path: Path) -> None:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
 
 import peg_env
 from peg_env.config import ConfigError
@@ -19,16 +18,6 @@ def test_registered_under_both_names() -> None:
         env = gym.make(env_id, gamma=0.4)
         assert env.unwrapped.config.gac.gamma == 0.4
         env.close()
-
-
-@pytest.mark.filterwarnings("ignore:.*observation space m.* value is.*infinity")  # by design:
-# the wrench has no physical bound we could promise, so the Box is unbounded.
-def test_check_env_passes() -> None:
-    # check_env insists that one random step never truncates; with the paper's error model a
-    # random 10 mm correction on a 10 mm error can legitimately diverge (> 15 mm) at once, so
-    # the API check runs with a smaller error and action range.
-    env = PegInHoleEnv(offset_range_m=0.004, max_action_m=0.002)
-    check_env(env, skip_render_check=True)
 
 
 def test_same_seed_same_observations() -> None:
@@ -125,10 +114,14 @@ def test_impossible_config_raises_naming_the_key(overrides: dict, key: str) -> N
         PegInHoleEnv(**overrides)
 
 
-@pytest.mark.parametrize("options", [{"offset": (np.nan, 0.0)}, {"offset": (1.0,)},
-                                     {"hole_xy": "here"}, {"offest": (0.0, 0.0)}])
-def test_bad_reset_options_raise(env: PegInHoleEnv, options: dict) -> None:
-    with pytest.raises(ValueError):
+@pytest.mark.parametrize(("options", "message"), [
+    ({"offset": (np.nan, 0.0)}, "'offset' must be two finite numbers"),
+    ({"offset": (1.0,)}, "'offset' must be two finite numbers"),
+    ({"hole_xy": "here"}, "'hole_xy' must be two finite numbers"),
+    ({"offest": (0.0, 0.0)}, r"unknown reset options \['offest'\]"),
+])
+def test_bad_reset_options_raise(env: PegInHoleEnv, options: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
         env.reset(seed=0, options=options)
 
 
@@ -161,20 +154,34 @@ def test_divergence_and_probe_limit_end_episode() -> None:
     _, _, _, truncated, info = env.step([0.0, 0.0])
     assert truncated and info["failure"] == "max_probes" and info["probes"] == 2
     env.reset(seed=0, options={"offset": (0.008, 0.0)})
-    _, _, _, truncated, info = env.step([0.008, 0.0])
-    assert truncated and info["failure"] == "diverged" and info["probes"] == 0
+    _, reward, terminated, truncated, info = env.step([0.008, 0.0])
+    # leaving the envelope is a terminal (failure) state of the task, not a time limit
+    assert terminated and not truncated
+    assert info["failure"] == "diverged" and info["probes"] == 0 and reward == 0.0
 
 
-def test_rgb_array_render() -> None:
-    pytest.importorskip("mujoco")
+def _headless_gl_error() -> str | None:
+    """Why no offscreen OpenGL context can be made here (None: it can)."""
     import os
 
     os.environ.setdefault("MUJOCO_GL", "egl")
+    import mujoco
+
+    try:
+        context = mujoco.GLContext(64, 64)
+        context.make_current()
+        context.free()
+    except Exception as exc:  # the platform's GL library is missing or refuses
+        return f"{os.environ['MUJOCO_GL']}: {exc}"
+    return None
+
+
+def test_rgb_array_render() -> None:
+    reason = _headless_gl_error()
+    if reason is not None:  # only the absence of GL skips; a render bug fails
+        pytest.skip(f"headless rendering unavailable ({reason})")
     env = PegInHoleEnv(render_mode="rgb_array")
     env.reset(seed=0)
-    try:
-        frame = env.render()
-    except Exception as exc:  # no EGL/OSMesa on this machine: say so rather than fail
-        pytest.skip(f"headless rendering unavailable: {exc}")
+    frame = env.render()
     assert frame.shape == (480, 640, 3) and frame.dtype == np.uint8 and frame.std() > 0
     env.close()

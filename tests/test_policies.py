@@ -46,10 +46,20 @@ def test_step_policies_run_an_episode_end_to_end(name: str, tiny_model: Misalign
                                                  ) -> None:
     policy = make_policy(name, tiny_model)
     records = evaluate(_hover_env, policy, "known-location", 2, seed=1)
+    max_probes = build_config().episode.max_probes
     for record in records:
-        assert record.probes >= 1 and record.policy == name
-        assert record.success or record.failure in ("max_probes", "diverged")
+        assert record.policy == name and 1 <= record.probes <= max_probes
+        # a record is consistent: success has no failure and a time, a failure has a reason
+        assert record.success == (record.failure is None)
+        assert (record.time_to_insertion_s is not None) == record.success
+        assert record.failure in (None, "max_probes", "diverged")
         assert record.peak_force_n < 10.0  # the GAC bounds the force at v(1-γ)/K_a = 5 N
+    if name == "lfd":  # never corrects: inserts only inside the ~1 mm capture radius
+        for record in records:
+            assert np.hypot(*record.initial_offset_m) > 1.1e-3
+            assert record.failure == "max_probes" and record.probes == max_probes
+    assert [r.success for r in records] == [
+        r.success for r in evaluate(_hover_env, policy, "known-location", 2, seed=1)]
 
 
 def test_gp_policies_insert_from_a_correctable_offset(tiny_model: MisalignmentModel) -> None:
@@ -65,12 +75,38 @@ def test_gp_policies_insert_from_a_correctable_offset(tiny_model: MisalignmentMo
 
 
 def test_spiral_search_finds_a_nearby_hole() -> None:
-    records = evaluate(_hover_env, SpiralSearchPolicy(), "known-location", 1, seed=0)
     env = _hover_env()
     obs, info = env.reset(seed=0, options={"offset": (0.002, 0.0015)})
     final = SpiralSearchPolicy().run_episode(env, obs, info)
     assert final["inserted"] and final["failure"] is None
-    assert records[0].probes == 1
+    assert final["probes"] == 2  # the probe at the estimate, then one slide
+    assert np.hypot(*final["offset"]) <= env.config.geometry.radial_clearance_m + 1e-4
+    assert final["peak_force"] < 20.0
+
+
+@pytest.mark.parametrize(("offset", "max_radius_m", "failure"), [
+    ((0.006, 0.0), 0.002, "max_radius"),  # the hole lies outside the spiral
+    ((0.012, 0.0), 0.015, "diverged"),  # the spiral leaves the 15 mm envelope first
+])
+def test_spiral_search_names_why_it_failed(offset: tuple[float, float], max_radius_m: float,
+                                           failure: str) -> None:
+    env = _hover_env()
+    obs, info = env.reset(seed=0, options={"offset": offset})
+    final = SpiralSearchPolicy(max_radius_m=max_radius_m).run_episode(env, obs, info)
+    assert not final["inserted"] and final["failure"] == failure
+
+
+def test_spiral_path_keeps_its_pitch_and_speed() -> None:
+    policy = SpiralSearchPolicy(pitch_m=0.001, speed_m_per_s=0.01, max_radius_m=0.005)
+    dt = 1 / 280
+    path, end = policy.path(dt)
+    assert end == "max_radius"
+    radius = np.hypot(path[:, 0], path[:, 1])
+    assert radius.max() <= 0.005 and radius.max() > 0.005 - 1e-4
+    speed = np.linalg.norm(np.diff(path, axis=0), axis=1) / dt
+    np.testing.assert_allclose(speed[50:], 0.01, rtol=0.02)  # constant path speed
+    turns = np.unwrap(np.arctan2(path[:, 1], path[:, 0])) / (2 * np.pi)
+    np.testing.assert_allclose(radius[100:], 0.001 * turns[100:], rtol=0.02)  # r = pitch·θ/2π
 
 
 def test_lfd_never_corrects() -> None:
