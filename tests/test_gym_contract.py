@@ -165,3 +165,15 @@ def test_simulation_core_imports_nothing_from_learners() -> None:
          "print(sorted(m for m in sys.modules if m.startswith('learners')))"],
         capture_output=True, text=True, check=True, cwd=ROOT)
     assert loaded.stdout.strip() == "[]"
+
+
+def test_vector_env_autoresets_on_the_next_step() -> None:
+    envs = gym.make_vec("PegInHole-v0", num_envs=2, vectorization_mode="sync", mode="hover")
+    envs.reset(seed=0, options={"offset": (0.0, 0.0)})  # both copies aligned: insert at once
+    _, reward, terminated, _, _ = envs.step(np.zeros((2, 2), np.float32))
+    assert terminated.all() and np.all(reward > 0.9)
+    obs, reward, terminated, truncated, info = envs.step(np.zeros((2, 2), np.float32))
+    # Gymnasium's default NEXT_STEP mode: this step only reset the finished copies
+    assert not terminated.any() and not truncated.any() and np.all(reward == 0)
+    assert np.all(np.asarray(info["probes"]) == 0) and np.allclose(obs, 0.0, atol=1e-3)
+    envs.close()
