@@ -30,24 +30,21 @@ isotropic RBF by ~7 % RMSE (0.515/0.504 mm) at ~4x the search cost, so it stays 
 Loading (refit with fixed hyper-parameters; the GPC still runs its Laplace Newton iterations on
 all points) takes 1.9 s at 1,200 points; ``max_train_points`` caps the classifier's set.
 
-Persistence never uses pickle: ``save`` writes a plain ``.npz`` (floats, ints, JSON strings) and
-``load`` reads it with ``allow_pickle=False`` and refits from the stored hyper-parameters.
+The file format (pickle-free ``.npz``, its validation and the config-hash check) lives in
+:mod:`learners.model_io`; ``MisalignmentModel.save`` / ``load`` / ``read_metadata`` delegate to it,
+and ``ModelFileError`` / ``ConfigHashMismatchError`` are re-exported here.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import re
 import warnings
-import zipfile
-import zlib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import sklearn
 from joblib import Parallel, delayed
 from sklearn.base import BaseEstimator
 from sklearn.exceptions import ConvergenceWarning
@@ -56,7 +53,8 @@ from sklearn.gaussian_process.kernels import RBF, Kernel, WhiteKernel
 from sklearn.gaussian_process.kernels import ConstantKernel as C
 from threadpoolctl import threadpool_limits
 
-from peg_env.atomic_io import savez_atomic
+from . import model_io
+from .model_io import AXES, N_WRENCH, SCHEMA_VERSION, ConfigHashMismatchError, ModelFileError
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -65,28 +63,6 @@ __all__ = [
     "ConfigHashMismatchError",
     "MisalignmentModel",
 ]
-
-SCHEMA_VERSION = 1
-N_WRENCH = 6
-AXES = ("x", "y")
-_FORMAT_TAG = "pih.learners.gp.MisalignmentModel"
-
-# Every key of a saved file with its required dtype kind and number of dimensions. Anything else
-# (extra keys, object arrays, wrong dtype) makes ``load`` refuse the file.
-_FILE_LAYOUT: dict[str, tuple[str, int]] = {
-    "format": ("U", 0),
-    "schema_version": ("i", 0),
-    "W_train": ("f", 2),
-    "D_train": ("f", 2),
-    "x_mean": ("f", 1),
-    "x_scale": ("f", 1),
-    "params_json": ("U", 0),
-    "kernels_json": ("U", 0),
-    "metadata_json": ("U", 0),
-    **{f"gpr_theta_{a}": ("f", 1) for a in AXES},
-    **{f"gpc_theta_{a}": ("f", 1) for a in AXES},
-    **{f"gpc_train_idx_{a}": ("i", 1) for a in AXES},
-}
 
 # ConvergenceWarnings that are expected and harmless: (model tag prefix, message pattern, reason).
 # Any other ConvergenceWarning is re-emitted by ``fit`` as "unexplained".
@@ -118,14 +94,6 @@ _EXPLAINED_WARNINGS: list[tuple[str, re.Pattern[str], str]] = [
         "models label noise, so the optimiser switches the white term off.",
     ),
 ]
-
-
-class ModelFileError(ValueError):
-    """A saved model file is unreadable, tampered with, or of an unsupported layout."""
-
-
-class ConfigHashMismatchError(ModelFileError):
-    """The file was produced under a different configuration than the caller expects."""
 
 
 def _check_W(W: Any) -> np.ndarray:
@@ -167,18 +135,6 @@ def _subsample(rng: np.random.RandomState, idx: np.ndarray, cap: int | None) -> 
     if cap is None or idx.size <= cap:
         return idx
     return np.sort(rng.choice(idx, size=cap, replace=False))
-
-
-def _kernel_structure(kernel: Kernel) -> dict[str, Any]:
-    """JSON-able description used to check that a stored theta matches the rebuilt kernel."""
-    return {
-        "repr": repr(kernel),
-        "hyperparameters": [
-            {"name": h.name, "n_elements": int(h.n_elements), "fixed": bool(h.fixed)}
-            for h in kernel.hyperparameters
-        ],
-        "theta_is_natural_log": True,
-    }
 
 
 def _run_quietly(fn: Any, args: tuple, tag: str) -> tuple[Any, list[dict[str, Any]]]:
@@ -520,45 +476,13 @@ class MisalignmentModel(BaseEstimator):
 
     # ------------------------------------------------------------- persistence
     def save(self, path: str | os.PathLike[str], metadata: Mapping[str, Any] | None = None) -> Path:
-        """Write a pickle-free ``.npz`` atomically (temp file in the same dir, then os.replace)."""
-        self._check_fitted()
-        path = Path(path)
-        meta_json = json.dumps(dict(metadata or {}), sort_keys=True, default=_json_default)
-        kernels = {
-            **{
-                f"gpr_{a}": _kernel_structure(g.kernel_)
-                for a, g in zip(AXES, self.regressors_, strict=True)
-            },
-            **{
-                f"gpc_{a}": _kernel_structure(g.kernel_)
-                for a, g in zip(AXES, self.classifiers_, strict=True)
-            },
-            "versions": {"sklearn": sklearn.__version__, "numpy": np.__version__},
-        }
-        arrays: dict[str, np.ndarray] = {
-            "format": np.array(_FORMAT_TAG),
-            "schema_version": np.array(SCHEMA_VERSION, dtype=np.int64),
-            "W_train": self.W_train_,
-            "D_train": self.D_train_,
-            "x_mean": self.x_mean_,
-            "x_scale": self.x_scale_,
-            "params_json": np.array(json.dumps(self.get_params(), sort_keys=True)),
-            "kernels_json": np.array(json.dumps(kernels, sort_keys=True)),
-            "metadata_json": np.array(meta_json),
-        }
-        for a, g in zip(AXES, self.regressors_, strict=True):
-            arrays[f"gpr_theta_{a}"] = np.asarray(g.kernel_.theta, dtype=np.float64)
-        for i, (a, g) in enumerate(zip(AXES, self.classifiers_, strict=True)):
-            arrays[f"gpc_theta_{a}"] = np.asarray(g.kernel_.theta, dtype=np.float64)
-            arrays[f"gpc_train_idx_{a}"] = np.asarray(self.gpc_train_idx_[i], dtype=np.int64)
-        assert set(arrays) == set(_FILE_LAYOUT)
-
-        return savez_atomic(path, arrays, compressed=True)
+        """Write a pickle-free ``.npz`` atomically; see :func:`learners.model_io.save_model`."""
+        return model_io.save_model(self, path, metadata)
 
     @staticmethod
     def read_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
         """Metadata of a saved model without refitting (validates the file layout)."""
-        return _read_file(Path(path))[1]
+        return model_io.read_metadata(path)
 
     @classmethod
     def load(
@@ -570,150 +494,10 @@ class MisalignmentModel(BaseEstimator):
     ) -> MisalignmentModel:
         """Rebuild a saved model; refuses foreign, tampered or config-mismatched files.
 
-        The GPs are refitted with ``optimizer=None`` from the stored hyper-parameters, which
-        reproduces the saved model's predictions bit for bit (same library versions and BLAS).
-        ``n_jobs`` overrides the stored value (it does not change the result).
+        See :func:`learners.model_io.load_model`: the GPs are refitted with ``optimizer=None``
+        from the stored hyper-parameters, which reproduces the saved model's predictions bit for
+        bit (same library versions and BLAS). ``n_jobs`` overrides the stored value.
         """
-        path = Path(path)
-        arrs, metadata = _read_file(path)
-        stored_hash = metadata.get("config_hash")
-        if expected_config_hash is not None and stored_hash != expected_config_hash:
-            msg = (
-                f"{path}: model was trained with config_hash={stored_hash!r}, expected "
-                f"{expected_config_hash!r}; retrain or pass force=True"
-            )
-            if not force:
-                raise ConfigHashMismatchError(msg)
-            warnings.warn(msg + " (force=True: loading anyway)", UserWarning, stacklevel=2)
-
-        params = _parse_json(arrs, "params_json", path)
-        if not isinstance(params, dict):
-            raise ModelFileError(f"{path}: params_json is not an object")
-        known = set(cls().get_params())
-        if set(params) != known:
-            raise ModelFileError(
-                f"{path}: stored parameters {sorted(set(params) ^ known)} do not match this "
-                "version of MisalignmentModel"
-            )
-        for k, v in params.items():
-            if k.endswith("_bounds") and isinstance(v, list):
-                params[k] = tuple(v)
-        if n_jobs is not None:
-            params["n_jobs"] = n_jobs
-        model = cls(**params)
-        try:
-            model._check_params()
-        except ValueError as exc:
-            raise ModelFileError(f"{path}: invalid stored parameters: {exc}") from exc
-
-        kernels = _parse_json(arrs, "kernels_json", path)
-        W, D = arrs["W_train"], arrs["D_train"]
-        n = W.shape[0]
-        if W.shape[1:] != (N_WRENCH,) or D.shape != (n, len(AXES)) or n < 10:
-            raise ModelFileError(f"{path}: inconsistent training data shapes {W.shape}, {D.shape}")
-        for key in ("x_mean", "x_scale"):
-            if arrs[key].shape != (N_WRENCH,):
-                raise ModelFileError(f"{path}: {key} has shape {arrs[key].shape}")
-        for key, arr in arrs.items():
-            if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
-                raise ModelFileError(f"{path}: {key} contains NaN or inf")
-        if not np.all(arrs["x_scale"] > 0):
-            raise ModelFileError(f"{path}: x_scale must be positive")
-
-        gpr_thetas, gpc_thetas, gpc_idx = [], [], []
-        for i, a in enumerate(AXES):
-            for kind, kernel, store in (
-                ("gpr", model._gpr_kernel(), gpr_thetas),
-                ("gpc", model._gpc_kernel(), gpc_thetas),
-            ):
-                theta = arrs[f"{kind}_theta_{a}"]
-                want = _kernel_structure(kernel)["hyperparameters"]
-                got = kernels.get(f"{kind}_{a}", {}) if isinstance(kernels, dict) else {}
-                if got.get("hyperparameters") != want or theta.shape != kernel.theta.shape:
-                    raise ModelFileError(
-                        f"{path}: stored {kind}_{a} kernel does not match the rebuilt kernel "
-                        f"{kernel!r}"
-                    )
-                store.append(theta.astype(np.float64))
-            idx = arrs[f"gpc_train_idx_{a}"].astype(np.int64)
-            if idx.size < 2 or idx.min() < 0 or idx.max() >= n or np.any(D[idx, i] == 0.0):
-                raise ModelFileError(f"{path}: gpc_train_idx_{a} is invalid")
-            gpc_idx.append(idx)
-
-        model.x_mean_ = arrs["x_mean"].astype(np.float64)
-        model.x_scale_ = arrs["x_scale"].astype(np.float64)
-        model.W_train_ = W.astype(np.float64)
-        model.D_train_ = D.astype(np.float64)
-        model.gpc_train_idx_ = gpc_idx
-        model.fit_warnings_ = []
-        model.metadata_ = metadata
-        model._refit(gpr_thetas, gpc_thetas)
-        return model
-
-
-def _json_default(obj: Any) -> Any:
-    """Let numpy scalars/arrays in metadata serialise as plain JSON."""
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, Path):
-        return str(obj)
-    raise TypeError(f"metadata value of type {type(obj).__name__} is not JSON serialisable")
-
-
-def _parse_json(arrs: dict[str, np.ndarray], key: str, path: Path) -> Any:
-    try:
-        return json.loads(str(arrs[key][()]))
-    except json.JSONDecodeError as exc:
-        raise ModelFileError(f"{path}: {key} is not valid JSON: {exc}") from exc
-
-
-def _read_file(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Read and layout-check a model file: exact key set, dtype kinds, ndim, schema version."""
-    if not path.is_file():
-        raise ModelFileError(f"{path}: no such model file")
-    try:
-        npz = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        raise ModelFileError(f"{path}: not a readable model .npz file ({exc})") from exc
-    if not isinstance(npz, np.lib.npyio.NpzFile):
-        raise ModelFileError(f"{path}: expected an .npz archive, found a bare array")
-    arrs: dict[str, np.ndarray] = {}
-    with npz:
-        keys = set(npz.files)
-        missing, extra = set(_FILE_LAYOUT) - keys, keys - set(_FILE_LAYOUT)
-        if missing or extra:
-            raise ModelFileError(
-                f"{path}: unexpected file layout (missing keys {sorted(missing)}, "
-                f"unexpected keys {sorted(extra)})"
-            )
-        for key, (kind, ndim) in _FILE_LAYOUT.items():
-            try:
-                arr = npz[key]
-            except ValueError as exc:
-                if "pickle" in str(exc):  # object arrays need pickle: never allowed
-                    raise ModelFileError(
-                        f"{path}: array {key!r} cannot be read without pickle (object dtype); "
-                        "refusing to load it"
-                    ) from exc
-                raise ModelFileError(f"{path}: array {key!r} is corrupt ({exc})") from exc
-            except (OSError, EOFError, zipfile.BadZipFile, zlib.error, KeyError) as exc:
-                raise ModelFileError(f"{path}: array {key!r} is corrupt ({exc})") from exc
-            if arr.dtype.kind != kind or arr.ndim != ndim:
-                raise ModelFileError(
-                    f"{path}: array {key!r} has dtype {arr.dtype} / ndim {arr.ndim}, expected "
-                    f"kind {kind!r} / ndim {ndim}"
-                )
-            arrs[key] = arr
-    if str(arrs["format"][()]) != _FORMAT_TAG:
-        raise ModelFileError(f"{path}: not a {_FORMAT_TAG} file (format={arrs['format'][()]!r})")
-    version = int(arrs["schema_version"][()])
-    if version != SCHEMA_VERSION:
-        raise ModelFileError(
-            f"{path}: schema version {version} is not supported (this code reads {SCHEMA_VERSION})"
+        return model_io.load_model(
+            path, cls, expected_config_hash=expected_config_hash, force=force, n_jobs=n_jobs
         )
-    metadata = _parse_json(arrs, "metadata_json", path)
-    if not isinstance(metadata, dict):
-        raise ModelFileError(f"{path}: metadata_json is not a JSON object")
-    return arrs, metadata

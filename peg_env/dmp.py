@@ -1,64 +1,67 @@
 """Discrete dynamic movement primitives (DMPs) learned from a single demonstration.
 
 Jha et al. learn one DMP per Cartesian component of the end-effector position from one
-joystick demonstration and roll it out to a new start ``x0`` and goal ``g``.  All
-formulations here share the time-scaled, critically damped transformation system
+joystick demonstration and roll it out to a new start ``x0`` and goal ``g``.  :class:`DMPBase`
+holds what every formulation shares: the time-scaled, critically damped transformation system
 
     tau^2 xdd = alpha_z * (beta_z * (g - x) - tau * xd) + F(t),
 
-the canonical phase ``z(t) = exp(-alpha_x * t / tau)`` and normalised Gaussian basis
-functions in ``z`` (centres equally spaced in *time*).  They differ in the forcing term F:
+the canonical phase ``z(t) = exp(-alpha_x * t / tau)``, normalised Gaussian basis functions in
+``z`` (centres equally spaced in *time*), the fit of the learned shape ``z * f(z)`` and the
+rollout.  By default weights are fitted by locally weighted regression (one weighted
+least-squares problem per basis function) and rollouts integrate with classical RK4.  The
+forcing term depends only on time, so the integration is a fixed linear recurrence driven by a
+precomputed input, which keeps rollouts fast enough for planning loops.
 
-``"robust"`` (default)
-    Pastor/Hoffmann (2009) style: ``F = K * (z * f(z) - (g - x0) * gate(t))`` with
-    ``K = alpha_z * beta_z``, i.e. a spring towards the moving target
-    ``x0 + (g - x0) * (1 - gate(t))`` plus a learned shape ``z * f(z)`` in metres that is
-    *not* multiplied by ``g - x0``.  A goal level with the start on some axis, or on the
-    other side of it, therefore neither flattens nor mirrors the demonstrated shape.
-    Pastor et al. gate with the phase ``z``; that blends a goal change in with a profile
-    unrelated to the demonstration and leaves ~2.5 % of the goal displacement un-converged
-    at ``t = tau``.  By default (``gate="learned"``) the gate is instead fitted (same basis,
-    ``gate = z * h(z)``) so that the spring alone would carry the end-effector along the
-    chord start->goal with the demonstration's own progress profile; ``f`` then only holds
-    the demonstrated deviation from that chord (the bow).  A rollout to a new start/goal is
-    thus "new chord, demonstrated timing, demonstrated bow" and still ends at rest on the
-    goal.  ``gate="exponential"`` uses ``exp(-alpha_g * t / tau)``; with ``alpha_g = alpha_x``
-    this is exactly Pastor et al. (2009).  If the demonstration returns to its start (no
-    chord) the exponential gate is used.  This is the default because approach goals (hole
-    positions) change on all axes, including axes on which the demonstration barely moved.
+A formulation is a subclass that says how the forcing term F depends on the goal: it turns the
+demonstration's forces into the regression target of ``z * f(z)`` (:meth:`DMPBase._forcing_target`)
+and builds F for a rollout (:meth:`DMPBase._forcing`); it may also override the demonstration's
+derivatives, the regression or the integration step.
 
-``"ijspeert"``
-    Ijspeert et al. (2013): ``F = z * f(z) * (g - x0)``, with f fitted to the demonstration
-    divided by its own amplitude.  The rollout is then an exact per-axis affine image of the
-    demonstration, which mirrors the shape when ``g - x0`` changes sign and flattens it when
-    ``g - x0 -> 0``.  Guard: axes on which the demonstration amplitude is below
-    ``amplitude_tol`` times the demonstration's extent are not scaled at all (otherwise the
-    fit divides by ~0), and the per-rollout scale factor is clipped to ``+-max_scale``.
+:class:`DMP`, the formulation pih uses (the env's approach at reset), is Pastor/Hoffmann (2009)
+style: ``F = K * (z * f(z) - (g - x0) * gate(t))`` with ``K = alpha_z * beta_z``, i.e. a spring
+towards the moving target ``x0 + (g - x0) * (1 - gate(t))`` plus a learned shape ``z * f(z)`` in
+metres that is *not* multiplied by ``g - x0``.  A goal level with the start on some axis, or on
+the other side of it, therefore neither flattens nor mirrors the demonstrated shape.  Pastor et
+al. gate with the phase ``z``; that blends a goal change in with a profile unrelated to the
+demonstration and leaves ~2.5 % of the goal displacement un-converged at ``t = tau``.  By default
+(``gate="learned"``) the gate is instead fitted (same basis, ``gate = z * h(z)``) so that the
+spring alone would carry the end-effector along the chord start->goal with the demonstration's
+own progress profile; ``f`` then only holds the demonstrated deviation from that chord (the
+bow).  A rollout to a new start/goal is thus "new chord, demonstrated timing, demonstrated bow"
+and still ends at rest on the goal.  ``gate="exponential"`` uses ``exp(-alpha_g * t / tau)``;
+with ``alpha_g = alpha_x`` this is exactly Pastor et al. (2009).  If the demonstration returns
+to its start (no chord) the exponential gate is used.  This formulation is pih's because
+approach goals (hole positions) change on all axes, including axes on which the demonstration
+barely moved.
 
-``"movement_primitives"``
-    The conventions of the ``movement-primitives`` package (Fabisch): ``F = z * f(z)`` with
-    no amplitude scaling and no goal-offset term, weights from one global ridge regression
-    (least squares for ``regularization=0``), basis widths such that neighbours overlap at
-    0.8, derivatives by ``np.gradient`` with the final velocity/acceleration forced to zero,
-    and semi-implicit Euler integration that evaluates the phase at the end of each
-    internal step.  It exists to cross-check this implementation against that package.
-
-The "robust" and "ijspeert" formulations fit weights by locally weighted regression (one
-weighted least-squares problem per basis function) and integrate with classical RK4.  The
-forcing term depends only on time, so the integration is a fixed linear recurrence driven by
-a precomputed input, which keeps rollouts fast enough for planning loops.
+Two more formulations exist only to test this one and live with the tests
+(``tests/dmp_reference.py``): Ijspeert et al. (2013), ``F = z * f(z) * (g - x0)``, which mirrors
+or flattens the shape when ``g - x0`` changes sign or vanishes (the baseline the robust
+formulation is compared against), and the conventions of the ``movement-primitives`` package,
+to cross-check the shared machinery against that package.
 """
 
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["DMP", "DMPTrajectory", "FORMULATIONS", "MIN_SAMPLES", "shape_error", "motion_extent"]
+__all__ = [
+    "DMP",
+    "DMPBase",
+    "DMPTrajectory",
+    "DEFAULT_ALPHA_X",
+    "GATES",
+    "MIN_SAMPLES",
+    "shape_error",
+    "motion_extent",
+]
 
-FORMULATIONS = ("robust", "ijspeert", "movement_primitives")
+GATES = ("learned", "exponential")
 MIN_SAMPLES = 10
 #: Canonical decay such that the phase has fallen to 0.01 at t = tau.
 DEFAULT_ALPHA_X = math.log(100.0)
@@ -151,8 +154,12 @@ def shape_error(
     return float(np.sqrt(np.mean(np.sum((r_roll - r_demo) ** 2, axis=1))) / motion_extent(demo_x))
 
 
-class DMP:
-    """One discrete DMP per dimension, fitted to a single demonstration.
+class DMPBase(ABC):
+    """One discrete DMP per dimension, fitted to a single demonstration (see module doc).
+
+    Subclasses define the formulation: :meth:`_forcing_target` and :meth:`_forcing`, and where
+    needed :meth:`_derivatives`, :meth:`_fit_weights`, :meth:`_step` / :meth:`_input_grid`
+    and the defaults ``_default_overlap`` / ``_default_regularization``.
 
     Parameters
     ----------
@@ -162,25 +169,18 @@ class DMP:
         Transformation-system gains; ``beta_z = alpha_z / 4`` (default) is critically damped.
     alpha_x:
         Canonical-system decay; the default makes the phase 0.01 at ``t = duration``.
-    formulation:
-        ``"robust"`` (default), ``"ijspeert"`` or ``"movement_primitives"``; see module doc.
-    alpha_g:
-        Decay of the exponential goal-offset gate (default ``alpha_z / 2``, the natural
-        frequency, so that ~3e-4 of a goal change is left at ``t = tau``).
-    gate:
-        ``"learned"`` (default) or ``"exponential"`` goal-offset gate of the robust
-        formulation; see module doc.
     overlap:
-        Value a basis function takes at its neighbour's centre; sets the widths.  Default 0.2
-        for locally weighted regression (local kernels have less bias), 0.8 in
-        movement_primitives mode.
+        Value a basis function takes at its neighbour's centre; sets the widths.  Default
+        ``_default_overlap`` (0.2 for locally weighted regression: local kernels have less bias).
     regularization:
-        Ridge term.  Default 1e-10 for LWR (keeps empty kernels finite), 0 otherwise.
+        Ridge term.  Default ``_default_regularization`` (1e-10 for LWR: keeps empty kernels
+        finite).
     int_dt:
         Largest internal integration step in seconds; output samples are every ``dt``.
-    amplitude_tol, max_scale:
-        Guards of the ijspeert formulation (see module doc).
     """
+
+    _default_overlap = 0.2
+    _default_regularization = 1e-10
 
     def __init__(
         self,
@@ -188,34 +188,21 @@ class DMP:
         alpha_z: float = 25.0,
         beta_z: float | None = None,
         alpha_x: float = DEFAULT_ALPHA_X,
-        formulation: str = "robust",
-        alpha_g: float | None = None,
-        gate: str = "learned",
+        *,
         overlap: float | None = None,
         regularization: float | None = None,
         int_dt: float = 1e-3,
-        amplitude_tol: float = 0.05,
-        max_scale: float = 10.0,
     ) -> None:
         self.n_basis = n_basis
         self.alpha_z = alpha_z
         self.beta_z = beta_z
         self.alpha_x = alpha_x
-        self.formulation = formulation
-        self.alpha_g = alpha_g
-        self.gate = gate
         self.overlap = overlap
         self.regularization = regularization
         self.int_dt = int_dt
-        self.amplitude_tol = amplitude_tol
-        self.max_scale = max_scale
 
     # ------------------------------------------------------------------ parameters
     def _check_params(self) -> None:
-        if self.formulation not in FORMULATIONS:
-            raise ValueError(f"formulation must be one of {FORMULATIONS}, got {self.formulation!r}")
-        if self.gate not in ("learned", "exponential"):
-            raise ValueError(f"gate must be 'learned' or 'exponential', got {self.gate!r}")
         if int(self.n_basis) != self.n_basis or self.n_basis < 2:
             raise ValueError(f"n_basis must be an integer >= 2, got {self.n_basis}")
         for name in ("alpha_z", "alpha_x", "int_dt"):
@@ -224,28 +211,22 @@ class DMP:
                 raise ValueError(f"{name} must be positive and finite, got {value}")
         if not 0.0 < self._overlap < 1.0:
             raise ValueError(f"overlap must lie in (0, 1), got {self._overlap}")
-        if self._beta_z <= 0 or self._alpha_g <= 0 or self._regularization < 0:
-            raise ValueError("beta_z and alpha_g must be positive and regularization >= 0")
+        if self._beta_z <= 0 or self._regularization < 0:
+            raise ValueError("beta_z must be positive and regularization >= 0")
 
     @property
     def _beta_z(self) -> float:
         return self.alpha_z / 4.0 if self.beta_z is None else float(self.beta_z)
 
     @property
-    def _alpha_g(self) -> float:
-        return self.alpha_z / 2.0 if self.alpha_g is None else float(self.alpha_g)
-
-    @property
     def _overlap(self) -> float:
-        if self.overlap is not None:
-            return float(self.overlap)
-        return 0.8 if self.formulation == "movement_primitives" else 0.2
+        return self._default_overlap if self.overlap is None else float(self.overlap)
 
     @property
     def _regularization(self) -> float:
-        if self.regularization is not None:
-            return float(self.regularization)
-        return 0.0 if self.formulation == "movement_primitives" else 1e-10
+        if self.regularization is None:
+            return self._default_regularization
+        return float(self.regularization)
 
     # ------------------------------------------------------------------ basis functions
     def _phase(self, t: np.ndarray, tau: float) -> np.ndarray:
@@ -275,7 +256,7 @@ class DMP:
         return (z[None, :] * (self.weights_ @ self._normalized(z))).T
 
     # ------------------------------------------------------------------ fitting
-    def fit(self, t: np.ndarray, x: np.ndarray) -> DMP:
+    def fit(self, t: np.ndarray, x: np.ndarray) -> DMPBase:
         """Learn the forcing term from one demonstration ``x`` (T, D) sampled at ``t`` (T,)."""
         self._check_params()
         t = _as_time(t)
@@ -285,68 +266,48 @@ class DMP:
         tr = t - t[0]
         tau = float(tr[-1])
         alpha, beta = float(self.alpha_z), self._beta_z
-        mp_mode = self.formulation == "movement_primitives"
-
-        if mp_mode:
-            # movement_primitives: unit-step gradients divided by the gradient of time, final
-            # velocity and acceleration pinned to zero (the demo is assumed to end at rest).
-            dt = np.gradient(t)
-            xd = np.gradient(x, axis=0) / dt[:, None]
-            xd[-1] = 0.0
-            xdd = np.gradient(xd, axis=0) / dt[:, None]
-            xdd[-1] = 0.0
-        else:
-            xd = np.gradient(x, t, axis=0, edge_order=2)
-            xdd = np.gradient(xd, t, axis=0, edge_order=2)
-
+        xd, xdd = self._derivatives(t, x)
         x0, g = x[0].copy(), x[-1].copy()
-        amplitude = g - x0
-        extent = motion_extent(x)
         self.centers_, self.widths_ = self._make_basis()
         z = self._phase(tr, tau)
         forces = tau**2 * xdd - alpha * (beta * (g - x) - tau * xd)
-
-        guarded = np.zeros(x.shape[1], dtype=bool)
-        self.gate_weights_ = None
-        if self.formulation == "robust":
-            chord2 = float(amplitude @ amplitude)
-            if self.gate == "learned" and chord2 > (self.amplitude_tol * extent) ** 2:
-                # Moving spring target r = x0 + A * w(t) whose critically damped response is
-                # x0 + A * s(t), s = demo progress along the chord: w = s + (a tau s' +
-                # tau^2 s'') / K.  The gate is 1 - w, represented like the forcing term.
-                s, sd, sdd = ((v - x0 if i == 0 else v) @ amplitude / chord2
-                              for i, v in enumerate((x, xd, xdd)))
-                w = s + (alpha * tau * sd + tau**2 * sdd) / (alpha * beta)
-                self.gate_weights_ = self._lwr(z, tr, (1.0 - w)[:, None])[0]
-            # Fitting f against the *fitted* gate lets f absorb the gate's fit error.
-            target = forces / (alpha * beta) + np.outer(self._gate(tr, tau), amplitude)
-        elif self.formulation == "ijspeert":
-            guarded = np.abs(amplitude) < self.amplitude_tol * max(extent, np.finfo(float).tiny)
-            scale = np.where(guarded, 1.0, amplitude)
-            target = forces / scale
-        else:
-            target = forces
-
-        if mp_mode:
-            design = z[None, :] * self._normalized(z)  # (n_basis, T)
-            lam = self._regularization
-            if lam > 0:
-                gram = design @ design.T + lam * np.eye(self.n_basis)
-                weights = np.linalg.solve(gram, design @ target).T
-            else:
-                weights = np.linalg.lstsq(design.T, target, rcond=None)[0].T
-        else:
-            weights = self._lwr(z, tr, target)
-
-        self.weights_ = weights
+        target = self._forcing_target(tr, z, x, xd, xdd, forces)
+        self.weights_ = self._fit_weights(z, tr, target)
         self.x0_ = x0
         self.goal_ = g
-        self.amplitude_ = amplitude
-        self.guarded_axes_ = guarded
+        self.amplitude_ = g - x0
         self.duration_ = tau
         self.dt_ = tau / (t.size - 1)
         self.n_dims_ = x.shape[1]
         return self
+
+    def _derivatives(self, t: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Demonstrated velocity and acceleration (T, D): second-order central differences."""
+        xd = np.gradient(x, t, axis=0, edge_order=2)
+        xdd = np.gradient(xd, t, axis=0, edge_order=2)
+        return xd, xdd
+
+    @abstractmethod
+    def _forcing_target(
+        self,
+        tr: np.ndarray,
+        z: np.ndarray,
+        x: np.ndarray,
+        xd: np.ndarray,
+        xdd: np.ndarray,
+        forces: np.ndarray,
+    ) -> np.ndarray:
+        """Regression target (T, D) for the shape ``z * f(z)`` of the demonstration.
+
+        ``tr`` are the demonstration's times from 0, ``z`` its phase, ``x, xd, xdd`` its
+        positions and derivatives and ``forces`` the forcing term (T, D) that reproduces it
+        exactly.  Goal-dependent terms the formulation learns (and :meth:`_forcing` needs) are
+        stored on ``self`` here; ``centers_`` / ``widths_`` are already set.
+        """
+
+    def _fit_weights(self, z: np.ndarray, tr: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """Weights (D, n_basis) such that ``z * f(z)`` fits ``target`` (T, D)."""
+        return self._lwr(z, tr, target)
 
     def _lwr(self, z: np.ndarray, tr: np.ndarray, target: np.ndarray) -> np.ndarray:
         """Locally weighted regression of target (T, D) ~ z * w_i per kernel -> (D, n_basis).
@@ -360,35 +321,39 @@ class DMP:
         den = psi @ (q * z**2) + self._regularization
         return (num / den[:, None]).T
 
-    def _gate(self, t: np.ndarray, tau: float) -> np.ndarray:
-        """Goal-offset gate of the robust formulation: 1 at the start, -> 0 with the phase."""
-        if getattr(self, "gate_weights_", None) is None:
-            return np.exp(-self._alpha_g * np.asarray(t, dtype=float) / tau)
-        z = self._phase(t, tau)
-        return z * (self.gate_weights_ @ self._normalized(z))
-
     # ------------------------------------------------------------------ rollout
     def _check_fitted(self) -> None:
         if not hasattr(self, "weights_"):
             raise ValueError("this DMP is not fitted yet; call fit(t, x) before rollout")
 
+    @abstractmethod
     def _forcing(self, t: np.ndarray, tau: float, x0: np.ndarray, g: np.ndarray) -> np.ndarray:
-        """Total forcing F(t) of the transformation system, shape (T, D)."""
-        z = self._phase(t, tau)
-        shape = self._shape_term(z)
-        if self.formulation == "robust":
-            k = self.alpha_z * self._beta_z
-            return k * (shape - np.outer(self._gate(t, tau), g - x0))
-        if self.formulation == "ijspeert":
-            new = g - x0
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ratio = np.where(self.guarded_axes_, 1.0, new / self.amplitude_)
-            scale = np.where(
-                self.guarded_axes_, 1.0, self.amplitude_ * np.clip(ratio, -self.max_scale,
-                                                                   self.max_scale)
-            )
-            return shape * scale[None, :]
-        return shape
+        """Total forcing F(t) of the transformation system for a rollout, shape (T, D)."""
+
+    def _input_grid(self, n_steps: int, h: float) -> tuple[np.ndarray, tuple[slice, ...]]:
+        """Times at which the integrator samples its input, and per input of :meth:`_step` the
+        slice of those times it takes at each of the ``n_steps`` internal steps of size ``h``.
+
+        RK4: the input at the start, middle and end of each step, from one half-step grid.
+        """
+        t_half = np.arange(2 * n_steps + 1) * (0.5 * h)
+        return t_half, (slice(0, -1, 2), slice(1, None, 2), slice(2, None, 2))
+
+    def _step(
+        self, state: np.ndarray, u: tuple[np.ndarray, ...], h: float, kp: float, kd: float
+    ) -> np.ndarray:
+        """One internal step of ``xdd = -kp x - kd xd + u`` for ``state = [x, xd]`` (2, D),
+        given the input samples ``u`` of :meth:`_input_grid`: classical RK4."""
+
+        def deriv(s: np.ndarray, ui: np.ndarray) -> np.ndarray:
+            return np.stack([s[1], -kp * s[0] - kd * s[1] + ui])
+
+        u0, um, u1 = u
+        k1 = deriv(state, u0)
+        k2 = deriv(state + 0.5 * h * k1, um)
+        k3 = deriv(state + 0.5 * h * k2, um)
+        k4 = deriv(state + h * k3, u1)
+        return state + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
     def rollout_states(
         self,
@@ -423,43 +388,26 @@ class DMP:
         alpha, beta = float(self.alpha_z), self._beta_z
         kp, kd = alpha * beta / tau**2, alpha / tau  # stiffness and damping per unit mass
 
-        def deriv(state: np.ndarray, u: np.ndarray) -> np.ndarray:
-            return np.stack([state[1], -kp * state[0] - kd * state[1] + u])
-
         # The system is linear with a time-only input u(t) = (K g + F(t)) / tau^2, so one step
         # of the integrator is state' = M @ state + sum_j G_j * u_j.  Derive M and G_j by
         # applying the step to unit vectors, then run the recurrence on precomputed inputs.
-        if self.formulation == "movement_primitives":
-
-            def step(state: np.ndarray, u1: np.ndarray) -> np.ndarray:
-                v = state[1] + h * (-kp * state[0] - kd * state[1] + u1)
-                return np.stack([state[0] + h * v, v])
-
-            eye = np.eye(2)[:, :, None]
-            m = np.column_stack([step(eye[i], np.zeros(1))[:, 0] for i in range(2)])
-            g1 = step(np.zeros((2, 1)), np.ones(1))[:, 0]
-            t_in = np.arange(1, n_steps + 1) * h  # phase at the end of each internal step
-            u_end = (alpha * beta * g + self._forcing(t_in, tau, x0, g)) / tau**2
-            drive = g1[None, :, None] * u_end[:, None, :]
-        else:
-
-            def step4(state: np.ndarray, u0: np.ndarray, um: np.ndarray, u1: np.ndarray):
-                k1 = deriv(state, u0)
-                k2 = deriv(state + 0.5 * h * k1, um)
-                k3 = deriv(state + 0.5 * h * k2, um)
-                k4 = deriv(state + h * k3, u1)
-                return state + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-
-            zero, one = np.zeros(1), np.ones(1)
-            eye = np.eye(2)[:, :, None]
-            m = np.column_stack([step4(eye[i], zero, zero, zero)[:, 0] for i in range(2)])
-            gs = [step4(np.zeros((2, 1)), *(one if j == i else zero for j in range(3)))[:, 0]
-                  for i in range(3)]
-            t_half = np.arange(2 * n_steps + 1) * (0.5 * h)
-            u = (alpha * beta * g + self._forcing(t_half, tau, x0, g)) / tau**2
-            drive = (gs[0][None, :, None] * u[0:-1:2][:, None, :]
-                     + gs[1][None, :, None] * u[1::2][:, None, :]
-                     + gs[2][None, :, None] * u[2::2][:, None, :])
+        t_in, picks = self._input_grid(n_steps, h)
+        zero, one = np.zeros(1), np.ones(1)
+        eye = np.eye(2)[:, :, None]
+        m = np.column_stack(
+            [self._step(eye[i], (zero,) * len(picks), h, kp, kd)[:, 0] for i in range(2)]
+        )
+        gains = [
+            self._step(
+                np.zeros((2, 1)), tuple(one if j == i else zero for j in range(len(picks))),
+                h, kp, kd,
+            )[:, 0]
+            for i in range(len(picks))
+        ]
+        u = (alpha * beta * g + self._forcing(t_in, tau, x0, g)) / tau**2
+        drive = gains[0][None, :, None] * u[picks[0]][:, None, :]
+        for gain, pick in zip(gains[1:], picks[1:], strict=True):
+            drive = drive + gain[None, :, None] * u[pick][:, None, :]
 
         out = np.empty((n_out + 1, 2, self.n_dims_))
         state = np.stack([x0, np.zeros(self.n_dims_)])
@@ -485,3 +433,95 @@ class DMP:
         """Positions (T, D) at times (T,) from ``x0`` to ``goal``; see :meth:`rollout_states`."""
         traj = self.rollout_states(x0, goal, duration=duration, dt=dt, run_time=run_time)
         return traj.t, traj.x
+
+
+class DMP(DMPBase):
+    """pih's DMP: goal-offset spring with a learned (or exponential) gate; see module doc.
+
+    Parameters
+    ----------
+    n_basis, alpha_z, beta_z, alpha_x, overlap, regularization, int_dt:
+        See :class:`DMPBase`.
+    alpha_g:
+        Decay of the exponential goal-offset gate (default ``alpha_z / 2``, the natural
+        frequency, so that ~3e-4 of a goal change is left at ``t = tau``).
+    gate:
+        ``"learned"`` (default) or ``"exponential"`` goal-offset gate; see module doc.
+    amplitude_tol:
+        The gate is learned only if the demonstration's chord is longer than this fraction of
+        its extent (otherwise there is no chord to follow and the exponential gate is used).
+
+    Attributes set by ``fit``: ``centers_``, ``widths_``, ``weights_`` (D, n_basis),
+    ``gate_weights_`` (n_basis,) or None for the exponential gate, ``x0_``, ``goal_``,
+    ``amplitude_``, ``duration_``, ``dt_``, ``n_dims_``.
+    """
+
+    def __init__(
+        self,
+        n_basis: int = 50,
+        alpha_z: float = 25.0,
+        beta_z: float | None = None,
+        alpha_x: float = DEFAULT_ALPHA_X,
+        *,
+        alpha_g: float | None = None,
+        gate: str = "learned",
+        amplitude_tol: float = 0.05,
+        overlap: float | None = None,
+        regularization: float | None = None,
+        int_dt: float = 1e-3,
+    ) -> None:
+        super().__init__(
+            n_basis, alpha_z, beta_z, alpha_x,
+            overlap=overlap, regularization=regularization, int_dt=int_dt,
+        )
+        self.alpha_g = alpha_g
+        self.gate = gate
+        self.amplitude_tol = amplitude_tol
+
+    def _check_params(self) -> None:
+        if self.gate not in GATES:
+            raise ValueError(f"gate must be one of {GATES}, got {self.gate!r}")
+        super()._check_params()
+        if self._alpha_g <= 0:
+            raise ValueError(f"alpha_g must be positive, got {self._alpha_g}")
+
+    @property
+    def _alpha_g(self) -> float:
+        return self.alpha_z / 2.0 if self.alpha_g is None else float(self.alpha_g)
+
+    def _forcing_target(
+        self,
+        tr: np.ndarray,
+        z: np.ndarray,
+        x: np.ndarray,
+        xd: np.ndarray,
+        xdd: np.ndarray,
+        forces: np.ndarray,
+    ) -> np.ndarray:
+        tau = float(tr[-1])
+        alpha, beta = float(self.alpha_z), self._beta_z
+        x0, amplitude = x[0], x[-1] - x[0]
+        self.gate_weights_ = None
+        chord2 = float(amplitude @ amplitude)
+        if self.gate == "learned" and chord2 > (self.amplitude_tol * motion_extent(x)) ** 2:
+            # Moving spring target r = x0 + A * w(t) whose critically damped response is
+            # x0 + A * s(t), s = demo progress along the chord: w = s + (a tau s' +
+            # tau^2 s'') / K.  The gate is 1 - w, represented like the forcing term.
+            s, sd, sdd = ((v - x0 if i == 0 else v) @ amplitude / chord2
+                          for i, v in enumerate((x, xd, xdd)))
+            w = s + (alpha * tau * sd + tau**2 * sdd) / (alpha * beta)
+            self.gate_weights_ = self._lwr(z, tr, (1.0 - w)[:, None])[0]
+        # Fitting f against the *fitted* gate lets f absorb the gate's fit error.
+        return forces / (alpha * beta) + np.outer(self._gate(tr, tau), amplitude)
+
+    def _gate(self, t: np.ndarray, tau: float) -> np.ndarray:
+        """Goal-offset gate: 1 at the start, -> 0 with the phase."""
+        if getattr(self, "gate_weights_", None) is None:
+            return np.exp(-self._alpha_g * np.asarray(t, dtype=float) / tau)
+        z = self._phase(t, tau)
+        return z * (self.gate_weights_ @ self._normalized(z))
+
+    def _forcing(self, t: np.ndarray, tau: float, x0: np.ndarray, g: np.ndarray) -> np.ndarray:
+        z = self._phase(t, tau)
+        k = self.alpha_z * self._beta_z
+        return k * (self._shape_term(z) - np.outer(self._gate(t, tau), g - x0))

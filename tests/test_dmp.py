@@ -1,12 +1,17 @@
-"""Tests for peg_env.dmp: reproduction, goal generalisation, degenerate goals, cross-check."""
+"""Tests for peg_env.dmp: reproduction, goal generalisation, degenerate goals, cross-check.
+
+pih's DMP ("robust") is tested next to the two reference formulations of tests/dmp_reference.py
+("ijspeert", the classic baseline, and "movement_primitives", the package cross-check).
+"""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from dmp_reference import FORMULATIONS, MovementPrimitivesDMP
 
 from peg_env.demonstration import make_joystick_demonstration
-from peg_env.dmp import DMP, FORMULATIONS, motion_extent, shape_error
+from peg_env.dmp import DMP, motion_extent, shape_error
 
 START = np.array([0.40, 0.10, 0.30])
 GOAL = np.array([0.55, 0.05, 0.15])
@@ -20,7 +25,7 @@ def demo():
 
 @pytest.fixture(scope="module")
 def fitted(demo):
-    return {f: DMP(formulation=f).fit(demo.t, demo.positions) for f in FORMULATIONS}
+    return {f: cls().fit(demo.t, demo.positions) for f, cls in FORMULATIONS.items()}
 
 
 def _rmse(a: np.ndarray, b: np.ndarray) -> float:
@@ -116,7 +121,7 @@ def _level_demo() -> tuple[np.ndarray, np.ndarray]:
 @pytest.mark.parametrize("formulation", FORMULATIONS)
 def test_demo_with_zero_amplitude_axis(formulation):
     t, x = _level_demo()
-    dmp = DMP(formulation=formulation).fit(t, x)
+    dmp = FORMULATIONS[formulation]().fit(t, x)
     assert np.all(np.isfinite(dmp.weights_))
     if formulation == "ijspeert":
         np.testing.assert_array_equal(dmp.guarded_axes_, [False, True, False])
@@ -156,7 +161,7 @@ def test_rollout_states_are_consistent(fitted):
 
 
 def test_cross_check_movement_primitives(demo):
-    """Our movement_primitives mode equals the package's DMP with its Euler step.
+    """DMPBase with the package's conventions equals the package's DMP with its Euler step.
 
     Matched: basis centres/widths (1e-12), weights (relative 1e-8), and rollouts to the
     original and to a new start/goal (1e-9 m; observed ~1e-13 m).  Their default RK4 step
@@ -169,7 +174,7 @@ def test_cross_check_movement_primitives(demo):
             int_dt=0.001,
         )
         ref.imitate(demo.t, demo.positions)
-        ours = DMP(n_basis=n_basis, formulation="movement_primitives")
+        ours = MovementPrimitivesDMP(n_basis=n_basis)
         ours.fit(demo.t, demo.positions)
         np.testing.assert_allclose(ours.centers_, ref.forcing_term.centers, rtol=1e-12)
         np.testing.assert_allclose(ours.widths_, ref.forcing_term.widths, rtol=1e-12)
@@ -203,8 +208,8 @@ def test_bad_inputs_are_rejected(demo):
         dmp.fit(t, x[:-1])
     with pytest.raises(ValueError, match="too few samples"):
         dmp.fit(t[:5], x[:5])
-    with pytest.raises(ValueError, match="formulation"):
-        DMP(formulation="classic").fit(t, x)
+    with pytest.raises(ValueError, match="gate"):
+        DMP(gate="classic").fit(t, x)
     dmp.fit(t, x)
     with pytest.raises(ValueError, match="goal must have 3"):
         dmp.rollout(START, GOAL[:2])

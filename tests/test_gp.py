@@ -1,4 +1,5 @@
-"""Tests for learners.gp.MisalignmentModel on a small synthetic wrench-vs-offset map."""
+"""Tests for learners.gp.MisalignmentModel on a small synthetic wrench-vs-offset map, and for its
+file format in learners.model_io."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from learners import model_io
 from learners.gp import (
     SCHEMA_VERSION,
     ConfigHashMismatchError,
@@ -252,8 +254,6 @@ def test_bad_input_raises(model, data) -> None:
 
 
 def test_save_is_atomic(model, saved, tmp_path, monkeypatch) -> None:
-    import learners.gp as gp
-
     target = tmp_path / "m.npz"
     target.write_bytes(saved.read_bytes())
     before = target.read_bytes()
@@ -262,7 +262,7 @@ def test_save_is_atomic(model, saved, tmp_path, monkeypatch) -> None:
         fh.write(b"partial")
         raise OSError("disk full")
 
-    monkeypatch.setattr(gp.np, "savez_compressed", failing_savez)
+    monkeypatch.setattr(model_io.np, "savez_compressed", failing_savez)
     with pytest.raises(OSError, match="disk full"):
         model.save(target, {"config_hash": "new"})
     assert target.read_bytes() == before  # old model untouched
@@ -272,3 +272,85 @@ def test_save_is_atomic(model, saved, tmp_path, monkeypatch) -> None:
 def test_metadata_must_be_json(model, tmp_path) -> None:
     with pytest.raises(TypeError, match="not JSON serialisable"):
         model.save(tmp_path / "m.npz", {"bad": object()})
+
+
+# ------------------------------------------------------------------ learners.model_io directly
+def test_errors_are_defined_in_model_io_and_reexported() -> None:
+    assert ModelFileError is model_io.ModelFileError
+    assert ConfigHashMismatchError is model_io.ConfigHashMismatchError
+    assert issubclass(ConfigHashMismatchError, ModelFileError)
+    assert SCHEMA_VERSION == model_io.SCHEMA_VERSION
+
+
+def test_model_io_roundtrip(model, saved, data) -> None:
+    _, _, Wt, _ = data
+    loaded = model_io.load_model(saved, MisalignmentModel, expected_config_hash="abc123")
+    assert isinstance(loaded, MisalignmentModel)
+    assert np.array_equal(loaded.predict_offset(Wt), model.predict_offset(Wt))
+    assert model_io.read_metadata(saved)["dataset"] == {"n": N_TRAIN}
+    with np.load(saved, allow_pickle=False) as z:  # plain arrays, exactly the documented layout
+        assert sorted(z.files) == sorted(model_io.FILE_LAYOUT)
+        assert all(z[k].dtype != object for k in z.files)
+
+
+@pytest.mark.parametrize("key", ["W_train", "x_scale", "metadata_json", "gpc_train_idx_y"])
+def test_model_io_refuses_object_arrays(saved, tmp_path, key) -> None:
+    bad = _rewrite(saved, tmp_path / "obj.npz", lambda a: _obj(a, key))
+    message = f"array '{key}' cannot be read without pickle \\(object dtype\\); refusing to load"
+    with pytest.raises(ModelFileError, match=message):
+        model_io.load_model(bad, MisalignmentModel)
+    with pytest.raises(ModelFileError, match=message):
+        model_io.read_metadata(bad)
+    assert not _EXECUTED
+
+
+def test_model_io_refuses_unknown_keys(saved, tmp_path) -> None:
+    # A harmless extra float array: refused for the key alone, not for its content.
+    bad = _rewrite(saved, tmp_path / "extra.npz", lambda a: a.update(extra_weights=np.ones(3)))
+    message = r"unexpected file layout \(missing keys \[\], unexpected keys \['extra_weights'\]\)"
+    with pytest.raises(ModelFileError, match=message):
+        model_io.load_model(bad, MisalignmentModel)
+    with pytest.raises(ModelFileError, match=message):
+        model_io.read_metadata(bad)
+
+
+@pytest.mark.parametrize(
+    "key, value, dtype_text",
+    [
+        ("W_train", lambda a: a.astype(np.int64), "int64 / ndim 2, expected kind 'f' / ndim 2"),
+        ("schema_version", lambda a: a.astype(np.float64), "float64 / ndim 0, expected kind 'i'"),
+        ("gpc_train_idx_x", lambda a: a.astype(np.float64), "float64 / ndim 1, expected kind 'i'"),
+        ("params_json", lambda a: np.frombuffer(str(a).encode(), np.uint8),
+         "uint8 / ndim 1, expected kind 'U' / ndim 0"),
+        ("x_mean", lambda a: a[None, :], "float64 / ndim 2, expected kind 'f' / ndim 1"),
+    ],
+)
+def test_model_io_refuses_wrong_dtypes(saved, tmp_path, key, value, dtype_text) -> None:
+    bad = _rewrite(saved, tmp_path / "dtype.npz", lambda a: a.update({key: value(a[key])}))
+    message = f"array '{key}' has dtype {dtype_text}"
+    with pytest.raises(ModelFileError, match=message):
+        model_io.load_model(bad, MisalignmentModel)
+
+
+def test_model_io_refuses_config_hash_mismatch_without_force(saved, tmp_path, monkeypatch) -> None:
+    def no_refit(self, *args):
+        raise AssertionError("a mismatched file must be refused before any refitting")
+
+    with monkeypatch.context() as m:
+        m.setattr(MisalignmentModel, "_refit", no_refit)
+        with pytest.raises(
+            ConfigHashMismatchError,
+            match="model was trained with config_hash='abc123', expected 'other'; "
+            "retrain or pass force=True",
+        ):
+            model_io.load_model(saved, MisalignmentModel, expected_config_hash="other")
+    # A file without any config_hash cannot satisfy an expectation either.
+    unhashed = _rewrite(saved, tmp_path / "nohash.npz",
+                        lambda a: a.update(metadata_json=np.array("{}")))
+    with pytest.raises(ConfigHashMismatchError, match="config_hash=None, expected 'abc123'"):
+        model_io.load_model(unhashed, MisalignmentModel, expected_config_hash="abc123")
+    with pytest.warns(UserWarning, match="force=True: loading anyway"):
+        forced = model_io.load_model(
+            saved, MisalignmentModel, expected_config_hash="other", force=True
+        )
+    assert forced.metadata_["config_hash"] == "abc123"
