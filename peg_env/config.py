@@ -51,6 +51,7 @@ def key(default: Any, unit: str, doc: str, **check: Any) -> Any:
 
 
 APPROACH_MODES = ("dmp", "hover")
+STOP_RULES = ("converged", "contact_time")
 
 
 @dataclass(frozen=True)
@@ -165,6 +166,15 @@ class ProbeConfig:
                                     "moves", gt=0)
     settle_time_s: float = key(0.05, "s", "dwell after a repositioning move before probing",
                                ge=0)
+    stop_rule: str = key("converged", "choice", "what ends a probe in contact: 'converged' "
+                         "(quasi-steady wrench) or 'contact_time' (contact_time_s after first "
+                         "contact)", one_of=STOP_RULES)
+    contact_time_s: float = key(0.05, "s", "with stop_rule 'contact_time': probe length after "
+                                "first contact", gt=0)
+    contact_window_s: float = key(0.01, "s", "with stop_rule 'contact_time': the reported "
+                                  "wrench is the mean over this last stretch", gt=0)
+    transient_segments: int = key(4, "count", "equal stretches of the contact transient whose "
+                                  "mean wrenches form the transient summary", ge=1)
 
 
 @dataclass(frozen=True)
@@ -183,6 +193,9 @@ class EpisodeConfig:
     probe_cost: float = key(0.01, "1", "reward subtracted per probe (insertion gives +1)")
     observe_correction: bool = key(False, "bool", "append accumulated correction (m) and probe "
                                    "index to the observation")
+    observe_transient: bool = key(False, "bool", "append the probe's transient summary "
+                                  "(transient_segments mean wrenches, N and N·m) to the "
+                                  "observation")
 
 
 @dataclass(frozen=True)
@@ -378,6 +391,10 @@ def validate(c: PegInHoleConfig) -> None:
 def _check_relations(c: PegInHoleConfig) -> None:
     """Checks that involve more than one key, or the elements of a tuple-valued key."""
     g, w, ct, s, p, e, a = c.geometry, c.wrist, c.contact, c.sensor, c.probe, c.episode, c.approach
+    _require(p.contact_window_s <= p.contact_time_s, "probe.contact_window_s",
+             p.contact_window_s, f"<= probe.contact_time_s ({p.contact_time_s})")
+    _require(p.contact_time_s < p.timeout_s, "probe.contact_time_s", p.contact_time_s,
+             f"< probe.timeout_s ({p.timeout_s})")
     _require(g.hole_depth_m >= e.insertion_depth_m, "geometry.hole_depth_m", g.hole_depth_m,
              f">= episode.insertion_depth_m ({e.insertion_depth_m})")
     _require(g.chamfer_m < 0.5 * g.hole_depth_m, "geometry.chamfer_m", g.chamfer_m,

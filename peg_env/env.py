@@ -21,6 +21,8 @@ WRENCH_LABELS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
 # Failures that are terminal states of the task (the paper declares failure there), as opposed
 # to limits of an episode or of the simulator, which truncate it.
 TERMINAL_FAILURES = ("diverged", "off_surface")
+# Where an episode's simulated time after the approach goes (`info["time_split_s"]`, s).
+TIME_SPLIT = ("retract", "lateral", "descent", "contact", "insertion")
 
 
 class PegInHoleEnv(gym.Env):
@@ -44,16 +46,25 @@ class PegInHoleEnv(gym.Env):
     clipped (`info["action_clipped"]`); NaN/inf actions raise `ValueError`.
 
     ## Observation space
-    The tared quasi-static wrench at the end of the probe (its mean over the last
-    `probe.convergence_window_s`), in the sensor frame (axes aligned with the world; z up), as
-    the environment's push on the peg, float32:
+    The tared wrench at the end of the probe, in the sensor frame (axes aligned with the world;
+    z up), as the environment's push on the peg, float32. What "the end" means is the probe's
+    stop rule (`probe.stop_rule`): `"converged"` (default, the paper's quasi-static probe) reports
+    the mean over the last `probe.convergence_window_s` once the wrench has settled;
+    `"contact_time"` ends the probe `probe.contact_time_s` after first contact (|Fz| above
+    `probe.min_contact_force_n`, or 5 noise standard deviations if larger) and reports the mean
+    over the last `probe.contact_window_s`, before the GAC has converged.
 
     | index | name | unit |
     |---|---|---|
     | 0-2 | Fx, Fy, Fz (Fz > 0 when the surface pushes the peg up) | N |
     | 3-5 | Mx, My, Mz about the sensor site on the peg axis | N·m |
-    | 6-7 | (only with `episode.observe_correction`) accumulated correction x, y | m |
-    | 8 | (only with `episode.observe_correction`) probe index | 1 |
+    | 6 … 5+6S | (only with `episode.observe_transient`) transient summary, see below | N, N·m |
+    | next 2 | (only with `episode.observe_correction`) accumulated correction x, y | m |
+    | last | (only with `episode.observe_correction`) probe index | 1 |
+
+    The transient summary: for each of S = `probe.transient_segments` equal stretches from
+    first contact to the probe's end, oldest first, the mean Fx, Fy, Fz (N), Mx, My, Mz (N·m);
+    zeros if the probe never touched.
 
     ## Rewards
     +1 on insertion; `episode.probe_cost` (default 0.01) subtracted for every probe.
@@ -96,6 +107,12 @@ class PegInHoleEnv(gym.Env):
     | approach_time | simulated time the approach at reset took (DMP, or 3 ticks in "hover") | s |
     | approach_contacts | control ticks of the approach with the peg in contact (0 when clean) | 1 |
     | unstable_reason | (only after an instability) MuJoCo's warning names and the time | - |
+    | probe_stop | what ended the last probe (below) | - |
+    | time_split_s | simulated time since the approach, split as `TIME_SPLIT` (below) | s |
+
+    `probe_stop`: converged, contact_time, inserted, off_surface or timeout (slides: path_end
+    or diverged). `time_split_s`: retract, lateral moves, descent to first contact, contact
+    (probes that did not insert, and slides), insertion (the probe that ended in the bore).
 
     ## Continuous motion
     `env.unwrapped.slide(lateral_offsets_m)` runs a lateral path under the GAC without
@@ -123,7 +140,8 @@ class PegInHoleEnv(gym.Env):
         self.prober = Prober(c, self.physics, self.sensor)
         bound = np.float32(c.episode.max_action_m)
         self.action_space = spaces.Box(-bound, bound, shape=(2,), dtype=np.float32)
-        obs_dim = 9 if c.episode.observe_correction else 6
+        obs_dim = (6 + 6 * c.probe.transient_segments * c.episode.observe_transient
+                   + 3 * c.episode.observe_correction)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(obs_dim,), dtype=np.float32)
         self.hover_z = c.geometry.peg_length_m + c.probe.hover_height_m  # flange height, m
         self.approach = (DMPApproach.from_file(demonstration_path(c.approach.demonstration))
@@ -265,17 +283,24 @@ class PegInHoleEnv(gym.Env):
         return clipped
 
     def _retract_if_in_contact(self) -> None:
-        if self.physics.peg_contacts() > 0 or self.physics.peg_tip_z() < self.hover_z - 1e-4:
+        """Back up to the hover height if a probe left the peg down (in contact, or the
+        command below the hover pose); a peg already hovering does not move or dwell."""
+        if self.physics.peg_contacts() > 0 or self.prober.commanded[2] < self.hover_z - 1e-6:
             target = self.prober.commanded.copy()
             target[2] = self.hover_z
-            self._peak_force = max(self._peak_force, self.prober.move_to(target, self.np_random))
+            self._timed_move(target, "retract")
 
     def _move_laterally(self, correction: NDArray[np.float64]) -> None:
         self._correction += correction
         if np.any(correction != 0):
             target = self.prober.commanded.copy()
             target[:2] += correction
-            self._peak_force = max(self._peak_force, self.prober.move_to(target, self.np_random))
+            self._timed_move(target, "lateral")
+
+    def _timed_move(self, target: NDArray[np.float64], phase: str) -> None:
+        start = self.physics.time_s
+        self._peak_force = max(self._peak_force, self.prober.move_to(target, self.np_random))
+        self._time_split[TIME_SPLIT.index(phase)] += self.physics.time_s - start
 
     def _diverged(self) -> bool:
         offset = self.prober.commanded[:2] - self._hole_xy
@@ -317,8 +342,18 @@ class PegInHoleEnv(gym.Env):
         self._probes += 1
         self._converged = result.converged
         self._inserted = result.inserted
+        self._probe_stop = result.stop
         self._peak_force = max(self._peak_force, result.peak_force_n)
+        if result.transient is not None:
+            self._transient = result.transient
         self._last_obs = self._observe(result.wrench)
+        if result.inserted:  # the final descent, from the hover pose into the bore
+            self._time_split[TIME_SPLIT.index("insertion")] += result.duration_s
+        else:
+            free = (result.contact_start_s if np.isfinite(result.contact_start_s)
+                    else result.duration_s)
+            self._time_split[TIME_SPLIT.index("descent")] += free
+            self._time_split[TIME_SPLIT.index("contact")] += result.duration_s - free
 
     # -- helpers -------------------------------------------------------------------------------
 
@@ -338,17 +373,23 @@ class PegInHoleEnv(gym.Env):
         self._approach_contacts = 0
         self._done = False
         self._last_obs = np.zeros(self.observation_space.shape, dtype=np.float32)
+        self._transient = np.zeros(6 * self.config.probe.transient_segments)
+        self._probe_stop = ""
+        self._time_split = np.zeros(len(TIME_SPLIT))
 
     def _hover_pose(self, xy: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.array([xy[0], xy[1], self.hover_z, 0.0, 0.0, 0.0])
 
     def _observe(self, wrench: NDArray[np.float64]) -> NDArray[np.float32]:
-        if not np.all(np.isfinite(wrench)):  # never hand a NaN to the agent
-            self._failure = "unstable"
+        if not (np.all(np.isfinite(wrench)) and np.all(np.isfinite(self._transient))):
+            self._failure = "unstable"  # never hand a NaN to the agent
             return self._last_obs
+        parts = [wrench]
+        if self.config.episode.observe_transient:
+            parts.append(self._transient)
         if self.config.episode.observe_correction:
-            wrench = np.concatenate([wrench, self._correction, [self._probes]])
-        return wrench.astype(np.float32)
+            parts += [self._correction, [self._probes]]
+        return np.concatenate(parts).astype(np.float32)
 
     def _info(self) -> dict[str, Any]:
         info: dict[str, Any] = {
@@ -364,6 +405,8 @@ class PegInHoleEnv(gym.Env):
             "estimate_xy": self._estimate_xy.copy(),
             "approach_time": self._approach_time,
             "approach_contacts": self._approach_contacts,
+            "probe_stop": self._probe_stop,
+            "time_split_s": self._time_split.copy(),
         }
         if self._unstable_reason:
             info["unstable_reason"] = self._unstable_reason

@@ -38,6 +38,9 @@ class ProbeResult:
     trace: dict[str, NDArray[np.float64]] | None = field(default=None, repr=False)
     off_surface: bool = False  # tip passed the insertion depth outside the bore
     diverged: bool = False  # a slide took the commanded position beyond the divergence limit
+    stop: str = ""  # what ended it: converged, contact_time, inserted, off_surface, timeout...
+    contact_start_s: float = float("nan")  # time of first contact since the probe began (s)
+    transient: NDArray[np.float64] | None = field(default=None, repr=False)  # see Prober
 
 
 class ConvergenceMonitor:
@@ -138,6 +141,15 @@ class Prober:
         self.bore_tolerance_m = config.geometry.radial_clearance_m + 1e-4
         self.commanded = np.zeros(6)
         self.descent: GeneralizedAccommodationController | StiffnessFollower | None = None
+        # First contact, for the contact-time stop rule and the transient summary: |Fz| above
+        # the convergence test's contact force, or 5 noise standard deviations if larger, so
+        # that sensor noise in free space is not taken for a touch.
+        self.contact_force_n = max(p.min_contact_force_n, 5.0 * config.sensor.force_noise_std_n)
+        self.stop_rule = p.stop_rule
+        self.contact_ticks = max(1, round(p.contact_time_s / self.dt))  # after the first
+        self.contact_window_ticks = max(1, min(self.contact_ticks,
+                                               round(p.contact_window_s / self.dt)))
+        self.transient_segments = p.transient_segments
 
     def read(self, rng: np.random.Generator) -> NDArray[np.float64]:
         return self.sensor.read(self.physics.raw_wrench(), rng)
@@ -247,7 +259,10 @@ class Prober:
         limit_s = self.config.probe.timeout_s if duration_s is None else duration_s
         t0 = self.physics.time_s
         trace = _Trace(max(1, round(limit_s / self.dt))) if record else None
-        state = {"converged": False, "below": False}
+        ticks = max(1, round(limit_s / self.dt))
+        state = {"converged": False, "below": False, "timed_out": False}
+        contact = _ContactRecord(ticks)
+        early_stop = duration_s is None
 
         def descend(wrench: NDArray[np.float64]) -> bool:
             self.commanded[:3] = law.update(step, wrench[:3])
@@ -259,17 +274,29 @@ class Prober:
                           self.physics.peg_tip_z())
             state["converged"] = self.monitor.update(wrench)
             state["below"] = self.below_insertion_depth()
-            return duration_s is None and (state["converged"] or state["below"])
+            if contact.started or abs(wrench[2]) >= self.contact_force_n:
+                contact.add(self.physics.time_s - t0, wrench)
+            state["timed_out"] = (self.stop_rule == "contact_time"
+                                  and contact.n > self.contact_ticks)
+            return early_stop and (state["converged"] or state["below"] or state["timed_out"])
 
         wrench = self.read(rng)
-        wrench, peak = self._drive(max(1, round(limit_s / self.dt)), rng, descend, judge,
-                                   wrench, float(np.linalg.norm(wrench[:3])))
+        wrench, peak = self._drive(ticks, rng, descend, judge, wrench,
+                                   float(np.linalg.norm(wrench[:3])))
         inserted = state["below"] and self.in_bore()
-        quasi_static = self.monitor.mean() if self.monitor.full and not inserted else wrench
-        return ProbeResult(wrench=quasi_static, converged=state["converged"], inserted=inserted,
+        stop = ("inserted" if inserted else "off_surface" if state["below"]
+                else "contact_time" if state["timed_out"] and early_stop
+                else "converged" if state["converged"] and early_stop else "timeout")
+        if stop == "contact_time":
+            reported = contact.last_mean(self.contact_window_ticks)
+        else:
+            reported = self.monitor.mean() if self.monitor.full and not inserted else wrench
+        return ProbeResult(wrench=reported, converged=state["converged"], inserted=inserted,
                            peak_force_n=peak, duration_s=self.physics.time_s - t0,
                            trace=trace.arrays() if trace is not None else None,
-                           off_surface=state["below"] and not inserted)
+                           off_surface=state["below"] and not inserted, stop=stop,
+                           contact_start_s=contact.start_s,
+                           transient=contact.segment_means(self.transient_segments))
 
     def slide(self, rng: np.random.Generator, lateral_offsets_m: NDArray[np.float64],
               lateral_hold_depth_m: float) -> ProbeResult:
@@ -316,7 +343,45 @@ class Prober:
         return ProbeResult(wrench=wrench, converged=False, inserted=inserted,
                            peak_force_n=peak, duration_s=self.physics.time_s - t0,
                            off_surface=state["below"] and not inserted,
-                           diverged=state["diverged"])
+                           diverged=state["diverged"], contact_start_s=0.0,
+                           stop=("inserted" if inserted else "off_surface" if state["below"]
+                                 else "diverged" if state["diverged"] else "path_end"))
+
+
+class _ContactRecord:
+    """The readings of a probe from first contact on, for the contact-time rule and the
+    transient summary."""
+
+    def __init__(self, capacity: int) -> None:
+        self.wrench = np.zeros((capacity, 6))
+        self.start_s = float("nan")
+        self.n = 0
+
+    @property
+    def started(self) -> bool:
+        return self.n > 0
+
+    def add(self, t: float, wrench: NDArray[np.float64]) -> None:
+        if self.n == 0:
+            self.start_s = t
+        self.wrench[self.n] = wrench
+        self.n += 1
+
+    def last_mean(self, samples: int) -> NDArray[np.float64]:
+        """Mean wrench over the last `samples` readings in contact."""
+        return self.wrench[max(0, self.n - samples):self.n].mean(axis=0)
+
+    def segment_means(self, segments: int) -> NDArray[np.float64]:
+        """The transient summary, shape (6·segments,): the mean wrench over each of
+        `segments` equal consecutive stretches from first contact to the end of the probe,
+        oldest first, [Fx, Fy, Fz (N), Mx, My, Mz (N·m)] each; zeros if never in contact, and
+        a stretch shorter than a tick repeats its neighbour's reading."""
+        if self.n == 0:
+            return np.zeros(6 * segments)
+        edges = np.linspace(0, self.n, segments + 1)
+        means = [self.wrench[int(lo):max(int(lo) + 1, int(hi))].mean(axis=0)
+                 for lo, hi in zip(edges[:-1], edges[1:], strict=True)]
+        return np.concatenate(means)
 
 
 class _Trace:
