@@ -144,7 +144,10 @@ def collect_command(
         help="Continue an interrupted collection of the same seed/size/config.")] = False,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing dataset file.")] = False,
     traces: Annotated[bool, typer.Option(
-        help="Also store each probe's wrench time series (28 Hz, float32).")] = False,
+        help="Also store each probe's wrench time series (float32, at --trace-rate).")] = False,
+    trace_rate: Annotated[float, typer.Option(
+        help="Sample rate of stored traces [Hz]: 28, or 280 for every control tick (what the "
+             "transient study needs).")] = 28.0,
     chunk_size: Annotated[int, typer.Option(
         min=1, help="Probes per atomically written chunk (what an interruption can lose).")]
     = 25,
@@ -161,7 +164,11 @@ def collect_command(
     from learners.collect import DatasetError, collect, uniform_plan
 
     resolved = _config(config, set_)
-    plan = uniform_plan(resolved, n, seed, traces=traces, chunk_size=chunk_size)
+    try:
+        plan = uniform_plan(resolved, n, seed, traces=traces, chunk_size=chunk_size,
+                            trace_rate_hz=trace_rate)
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc)) from None
     bar = tqdm(total=n, unit="probe", desc="collect")
 
     def progress(done: int, total: int) -> None:
@@ -177,14 +184,16 @@ def collect_command(
     except KeyboardInterrupt:
         bar.close()
         typer.echo("interrupted; finished chunks are kept. Resume with: "
-                   + _resume_command(out, n, seed, traces, chunk_size, config, set_), err=True)
+                   + _resume_command(out, n, seed, traces, chunk_size, config, set_,
+                                     trace_rate), err=True)
         raise typer.Exit(130) from None
     bar.close()
     typer.echo(f"wrote {path}: {n} probes in {time.perf_counter() - start:.1f} s")
 
 
 def _resume_command(out: Path, n: int, seed: int, traces: bool, chunk_size: int,
-                    config: Path | None, sets: list[str] | None) -> str:
+                    config: Path | str | None, sets: list[str] | None,
+                    trace_rate: float = 28.0) -> str:
     """The exact `pih collect` command that finishes an interrupted collection: every option
     that shapes the plan (size, seed, traces, chunk size, config, overrides) is repeated."""
     import shlex
@@ -192,7 +201,7 @@ def _resume_command(out: Path, n: int, seed: int, traces: bool, chunk_size: int,
     words = ["pih", "collect", "--out", str(out), "--n", str(n), "--seed", str(seed),
              "--chunk-size", str(chunk_size)]
     if traces:
-        words.append("--traces")
+        words += ["--traces", "--trace-rate", f"{trace_rate:g}"]
     if config is not None:
         words += ["--config", str(config)]
     for pair in sets or []:

@@ -15,8 +15,12 @@ File format (schema 1), an `.npz` readable with plain `np.load(path)` (no pickle
 - `wrench` (N, 6) float64: Fx, Fy, Fz [N], Mx, My, Mz [N·m] at the end of the probe;
 - `offset` (N, 2) float64: peg minus hole position x, y [m] (the label);
 - `converged`, `inserted` (N,) bool; `probe_seed` (N,) int64; `duration_s` (N,) float64;
+- `contact_start_s` (N,) float64: first contact since the probe began [s] (NaN: none), and
+  `contact_time_stop` (N,) bool: the probe was ended by the `contact_time` stop rule (both
+  optional: files written before they existed lack them);
 - optional `trace_wrench` (N, T, 6) float32, `trace_time_s` (N, T) float32 and `trace_length`
-  (N,) int64: each probe's wrench downsampled to `trace_rate_hz`, zero-padded;
+  (N,) int64: each probe's wrench at `trace_rate_hz` (28 Hz, or 280 Hz = every control tick,
+  which serves every prefix length of the transient study), zero-padded;
 - `meta`: a JSON string with schema_version, package version, the full resolved config, its
   hash, seed, creation time, n_probes, and a SHA-256 of every array (tamper check).
 """
@@ -46,6 +50,7 @@ CHUNK_SIZE = 25  # probes per atomically written chunk
 TRACE_RATE_HZ = 28.0  # Hz, sample rate of stored traces (every 10th control tick at 280 Hz)
 ARRAY_KEYS = ("wrench", "offset", "converged", "inserted", "probe_seed", "duration_s")
 TRACE_KEYS = ("trace_wrench", "trace_time_s", "trace_length")
+OPTIONAL_KEYS = ("contact_start_s", "contact_time_stop")
 
 
 class DatasetError(ValueError):
@@ -62,6 +67,7 @@ class CollectionPlan:
     config: PegInHoleConfig
     traces: bool
     chunk_size: int = CHUNK_SIZE
+    trace_rate_hz: float = TRACE_RATE_HZ  # Hz, sample rate of stored traces
 
     @property
     def n_probes(self) -> int:
@@ -77,32 +83,41 @@ class CollectionPlan:
         h.update(np.ascontiguousarray(self.probe_seeds).tobytes())
         h.update(json.dumps(self.config.to_dict(), sort_keys=True).encode())
         h.update(f"{self.traces}/{self.chunk_size}".encode())
+        if self.traces and self.trace_rate_hz != TRACE_RATE_HZ:  # older plans stay resumable
+            h.update(f"/{self.trace_rate_hz}".encode())
         return h.hexdigest()
 
 
 def uniform_plan(config: PegInHoleConfig, n_probes: int, seed: int, traces: bool = False,
-                 chunk_size: int = CHUNK_SIZE) -> CollectionPlan:
+                 chunk_size: int = CHUNK_SIZE, trace_rate_hz: float = TRACE_RATE_HZ
+                 ) -> CollectionPlan:
     """The paper's plan: offsets drawn independently from U[-R, R] on x and y."""
     if n_probes < 1:
         raise ValueError(f"n_probes must be >= 1, got {n_probes}")
     rng = np.random.default_rng(seed)
     r = config.episode.offset_range_m
     offsets = rng.uniform(-r, r, size=(n_probes, 2))
-    return explicit_plan(config, offsets, seed, traces, rng, chunk_size)
+    return explicit_plan(config, offsets, seed, traces, rng, chunk_size, trace_rate_hz)
 
 
 def explicit_plan(config: PegInHoleConfig, offsets: NDArray[np.float64], seed: int,
                   traces: bool = False, rng: np.random.Generator | None = None,
-                  chunk_size: int = CHUNK_SIZE) -> CollectionPlan:
+                  chunk_size: int = CHUNK_SIZE, trace_rate_hz: float = TRACE_RATE_HZ
+                  ) -> CollectionPlan:
     """A plan over given offsets (e.g. a sweep along y at fixed x)."""
     offsets = np.asarray(offsets, dtype=float)
     if offsets.ndim != 2 or offsets.shape[1] != 2 or not np.all(np.isfinite(offsets)):
         raise ValueError("offsets must be a finite (N, 2) array in metres")
     if chunk_size < 1:
         raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
+    rate = config.wrist.control_rate_hz
+    if not 0 < trace_rate_hz <= rate or abs(rate / trace_rate_hz - round(rate / trace_rate_hz)) \
+            > 1e-9:
+        raise ValueError(f"trace_rate_hz must divide the control rate {rate:g} Hz "
+                         f"(e.g. {rate:g} or {rate / 10:g}), got {trace_rate_hz:g}")
     rng = rng if rng is not None else np.random.default_rng(seed)
     probe_seeds = rng.integers(0, 2**31 - 1, size=offsets.shape[0], dtype=np.int64)
-    return CollectionPlan(offsets, probe_seeds, seed, config, traces, chunk_size)
+    return CollectionPlan(offsets, probe_seeds, seed, config, traces, chunk_size, trace_rate_hz)
 
 
 # -- running probes ------------------------------------------------------------------------
@@ -117,19 +132,20 @@ def _worker_init(config_dict: dict[str, Any]) -> None:
     _WORKER_ENV = PegInHoleEnv(build_config(config_dict, mode="hover"))
 
 
-def _run_chunk(args: tuple[int, NDArray[np.float64], NDArray[np.int64], bool]
+def _run_chunk(args: tuple[int, NDArray[np.float64], NDArray[np.int64], bool, float]
                ) -> tuple[int, dict[str, NDArray[Any]]]:
     """Probe every offset of one chunk on this process's env."""
-    index, offsets, seeds, traces = args
+    index, offsets, seeds, traces, trace_rate_hz = args
     env = _WORKER_ENV
     n = offsets.shape[0]
     out: dict[str, Any] = {
         "wrench": np.zeros((n, 6)), "offset": offsets.copy(),
         "converged": np.zeros(n, bool), "inserted": np.zeros(n, bool),
         "probe_seed": seeds.copy(), "duration_s": np.zeros(n),
+        "contact_start_s": np.zeros(n), "contact_time_stop": np.zeros(n, bool),
     }
     trace_list = []
-    stride = max(1, round(env.config.wrist.control_rate_hz / TRACE_RATE_HZ))
+    stride = max(1, round(env.config.wrist.control_rate_hz / trace_rate_hz))
     for i in range(n):
         env.reset(seed=int(seeds[i]), options={"offset": offsets[i]})
         try:
@@ -140,6 +156,8 @@ def _run_chunk(args: tuple[int, NDArray[np.float64], NDArray[np.int64], bool]
         out["converged"][i] = result.converged
         out["inserted"][i] = result.inserted
         out["duration_s"][i] = result.duration_s
+        out["contact_start_s"][i] = result.contact_start_s
+        out["contact_time_stop"][i] = result.stop == "contact_time"
         if traces and result.trace is not None:
             trace_list.append((result.trace["time_s"][::stride], result.trace["wrench"][::stride]))
     if traces:
@@ -247,13 +265,15 @@ def _chunk_is_valid(path: Path, expected: int) -> bool:
         arrays = _load_npz(path)
     except DatasetError:
         return False
-    return all(k in arrays for k in ARRAY_KEYS) and arrays["offset"].shape[0] == expected
+    return all(k in arrays for k in ARRAY_KEYS + OPTIONAL_KEYS) and \
+        arrays["offset"].shape[0] == expected
 
 
 def _run_chunks(plan: CollectionPlan, chunks: list[range], todo: list[int],
                 workers: int | None) -> Iterator[tuple[int, dict[str, NDArray[Any]]]]:
     jobs = [(i, plan.offsets[chunks[i].start:chunks[i].stop],
-             plan.probe_seeds[chunks[i].start:chunks[i].stop], plan.traces) for i in todo]
+             plan.probe_seeds[chunks[i].start:chunks[i].stop], plan.traces, plan.trace_rate_hz)
+            for i in todo]
     n_workers = min(workers or os.cpu_count() or 1, max(1, len(jobs)))
     config_dict = plan.config.to_dict()
     if n_workers <= 1:
@@ -269,7 +289,7 @@ def _run_chunks(plan: CollectionPlan, chunks: list[range], todo: list[int],
 def _assemble(plan: CollectionPlan, parts: Path, out: Path, created: str) -> None:
     pieces = [_load_npz(_chunk_path(parts, i)) for i in range(len(plan.chunks()))]
     arrays: dict[str, NDArray[Any]] = {}
-    for key in ARRAY_KEYS:
+    for key in ARRAY_KEYS + OPTIONAL_KEYS:
         arrays[key] = np.concatenate([p[key] for p in pieces])
     if plan.traces:
         length = max(p["trace_wrench"].shape[1] for p in pieces)
@@ -290,6 +310,7 @@ def _assemble(plan: CollectionPlan, parts: Path, out: Path, created: str) -> Non
         "created": created,
         "seed": plan.seed,
         "n_probes": plan.n_probes,
+        "trace_rate_hz": plan.trace_rate_hz if plan.traces else None,
         "config": plan.config.to_dict(),
         "config_hash": plan.config.config_hash(),
         "plan_fingerprint": plan.fingerprint(),
@@ -313,14 +334,19 @@ class Dataset:
     duration_s: NDArray[np.float64]
     meta: dict[str, Any]
     traces: dict[str, NDArray[Any]] | None = None
+    contact_start_s: NDArray[np.float64] | None = None
+    contact_time_stop: NDArray[np.bool_] | None = None
 
     def __len__(self) -> int:
         return int(self.offset.shape[0])
 
     @property
     def contact_mask(self) -> NDArray[np.bool_]:
-        """Probes that ended resting on the surface with a settled wrench (the training set)."""
-        return self.converged & ~self.inserted
+        """Probes that ended resting on the surface by their stop rule, with a settled wrench
+        or after the contact time (the training set)."""
+        ended = self.converged if self.contact_time_stop is None else (
+            self.converged | self.contact_time_stop)
+        return ended & ~self.inserted
 
 
 def load_dataset(path: str | Path) -> Dataset:
@@ -348,4 +374,5 @@ def load_dataset(path: str | Path) -> Dataset:
     if any(arrays[k].shape[0] != n for k in ARRAY_KEYS):
         raise DatasetError(f"{path}: arrays disagree on the number of probes ({n})")
     traces = {k: arrays[k] for k in TRACE_KEYS if k in arrays} or None
-    return Dataset(traces=traces, meta=meta, **{k: arrays[k] for k in ARRAY_KEYS})
+    optional = {k: arrays.get(k) for k in OPTIONAL_KEYS}
+    return Dataset(traces=traces, meta=meta, **optional, **{k: arrays[k] for k in ARRAY_KEYS})

@@ -146,6 +146,16 @@ class GPRegressionPolicy(_CorrectAfterFirstProbe):
         return correction
 
 
+class GPTransientPolicy(GPRegressionPolicy):
+    """gp-regression on probes that stop early: the env runs the `contact_time` stop rule
+    (`probe.stop_rule`, `probe.contact_time_s`) and the model was trained on probes collected
+    with the same rule, so each probe costs the contact time instead of the GAC's convergence
+    (about 0.6 s). The model file's config hash ties it to that rule: `pih evaluate` refuses
+    it with an env that waits for convergence."""
+
+    name = "gp-transient"
+
+
 class SpiralSearchPolicy:
     """The industrial baseline: probe at the estimate, then slide over the surface along an
     Archimedean spiral r = pitch·θ/2π around it under the GAC until the peg drops in.
@@ -204,7 +214,9 @@ class SpiralSearchPolicy:
         return {**info, "failure": end}
 
 
-POLICY_NAMES = ("lfd", "gp-sign", "gp-regression", "spiral")
+POLICY_NAMES = ("lfd", "gp-sign", "gp-regression", "gp-transient", "spiral")
+GP_POLICIES = {"gp-sign": GPSignPolicy, "gp-regression": GPRegressionPolicy,
+               "gp-transient": GPTransientPolicy}
 
 
 def make_policy(name: str, model: MisalignmentModel | None = None) -> Any:
@@ -213,8 +225,8 @@ def make_policy(name: str, model: MisalignmentModel | None = None) -> Any:
         return LfDPolicy()
     if name == "spiral":
         return SpiralSearchPolicy()
-    if name in ("gp-sign", "gp-regression"):
+    if name in GP_POLICIES:
         if model is None:
             raise ValueError(f"policy {name!r} needs a trained model (pih train)")
-        return GPSignPolicy(model) if name == "gp-sign" else GPRegressionPolicy(model)
+        return GP_POLICIES[name](model)
     raise ValueError(f"unknown policy {name!r}; expected one of {POLICY_NAMES}")

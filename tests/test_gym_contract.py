@@ -125,7 +125,8 @@ def test_collect_resume_hint_is_the_exact_command() -> None:
     hint = _resume_command(Path("runs/a b.npz"), 300, 4, True, 10, Path("configs/paper.yaml"),
                            ["gamma=0.4"])
     assert hint == ("pih collect --out 'runs/a b.npz' --n 300 --seed 4 --chunk-size 10 "
-                    "--traces --config configs/paper.yaml --set gamma=0.4 --resume")
+                    "--traces --trace-rate 28 --config configs/paper.yaml --set gamma=0.4 "
+                    "--resume")
 
 
 @pytest.mark.parametrize(("path", "message"), [

@@ -100,3 +100,49 @@ def test_noisy_sensor_does_not_fake_a_first_contact() -> None:
         result = env.prober.probe(env.np_random)
         free_fall_s = env.config.probe.hover_height_m / env.config.gac.approach_speed_m_per_s
         assert result.contact_start_s >= 0.9 * free_fall_s  # not before the peg can touch
+
+
+def test_prefix_of_a_full_rate_trace_is_what_a_contact_time_probe_reports(tmp_path) -> None:
+    from learners.collect import collect, load_dataset, uniform_plan
+    from learners.transient import prefix_wrench
+    from peg_env.config import build_config
+
+    noisy = {"force_noise_std_n": 0.2, "torque_noise_std_nm": 0.01}
+    config = build_config(**noisy)
+    plan = uniform_plan(config, 4, seed=3, traces=True, trace_rate_hz=280.0, chunk_size=4)
+    data = load_dataset(collect(plan, tmp_path / "full.npz", workers=1))
+    prefix, valid = prefix_wrench(data, 0.05, 0.01)
+    env = _contact_time_env(0.05, **noisy)
+    checked = 0
+    for i in np.flatnonzero(valid):
+        env.reset(seed=int(data.probe_seed[i]), options={"offset": data.offset[i]})
+        direct = env.prober.probe(env.np_random)
+        assert direct.stop == "contact_time"
+        # the same physics and the same noise draws up to the stop; traces are float32
+        np.testing.assert_allclose(prefix[i], direct.wrench, rtol=0, atol=2e-6)
+        checked += 1
+    assert checked >= 3
+
+
+def test_gp_transient_inserts_on_early_stopped_probes(tmp_path) -> None:
+    from learners.collect import collect, load_dataset, uniform_plan
+    from learners.gp import MisalignmentModel
+    from learners.policies import make_policy
+    from peg_env.config import build_config
+
+    rule = {"stop_rule": "contact_time", "contact_time_s": 0.05}
+    data = load_dataset(collect(uniform_plan(build_config(**rule), 80, seed=2, chunk_size=40),
+                                tmp_path / "p.npz", workers=1))
+    assert data.contact_mask.sum() >= 70 and not data.converged.any()
+    mask = data.contact_mask
+    model = MisalignmentModel(n_restarts_optimizer=0).fit(data.wrench[mask], data.offset[mask])
+    policy = make_policy("gp-transient", model)
+    env = PegInHoleEnv(mode="hover", **rule)
+    obs, info = env.reset(seed=0, options={"offset": (0.005, -0.004)})
+    policy.reset()
+    done = False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(policy.act(obs, info))
+        done = terminated or truncated
+        assert info["probe_stop"] in ("contact_time", "inserted")
+    assert info["inserted"] and info["probes"] <= 4
