@@ -120,3 +120,33 @@ def plot_rmse_vs_misalignment(result: dict, path: str | Path) -> Path:
     ax.legend()
     fig.tight_layout()
     return _save(fig, path)
+
+
+def plot_accuracy_vs_contact_time(study: dict, converged_time_s: dict[str, float],
+                                  path: str | Path) -> Path:
+    """Sign accuracy and regressor RMSE against the probe's time in contact, per dataset; the
+    converged probe is drawn at its own mean contact time (`converged_time_s`)."""
+    fig, (ax_acc, ax_rmse) = plt.subplots(1, 2, figsize=(12, 4.3))
+    for name, entry in study["datasets"].items():
+        times = [*study["contact_times_s"], converged_time_s[name]]
+        metrics = [entry["metrics"][label] for label in study["labels"]]
+        for axis, marker in ((0, "o"), (1, "s")):
+            acc = np.array([m["accuracy_mean"][axis] for m in metrics])
+            acc_sd = np.array([m["accuracy_std"][axis] for m in metrics])
+            rmse = np.array([m["rmse_mean_m"][axis] for m in metrics]) * 1e3
+            rmse_sd = np.array([m["rmse_std_m"][axis] for m in metrics]) * 1e3
+            label = f"{name}, {'xy'[axis]}"
+            ax_acc.errorbar(np.array(times) * 1e3, acc, yerr=acc_sd, marker=marker,
+                            capsize=3, label=label)
+            ax_rmse.errorbar(np.array(times) * 1e3, rmse, yerr=rmse_sd, marker=marker,
+                             capsize=3, label=label)
+    for ax, ylabel in ((ax_acc, "sign accuracy (held out)"), (ax_rmse, "RMSE [mm]")):
+        ax.set_xscale("log")
+        ax.set_xlabel("time in contact when the probe stops [ms] (last point: converged)")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+    fig.suptitle(f"GP models on the wrench before convergence: mean ± std over "
+                 f"{study['n_splits']} splits of {study['subset']} probes")
+    fig.tight_layout()
+    return _save(fig, path)

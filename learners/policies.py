@@ -14,6 +14,9 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from peg_env.config import PegInHoleConfig
+
+from .analytic import AnalyticPolicy
 from .gp import MisalignmentModel
 
 
@@ -214,17 +217,23 @@ class SpiralSearchPolicy:
         return {**info, "failure": end}
 
 
-POLICY_NAMES = ("lfd", "gp-sign", "gp-regression", "gp-transient", "spiral")
+POLICY_NAMES = ("lfd", "analytic", "gp-sign", "gp-regression", "gp-transient", "spiral")
 GP_POLICIES = {"gp-sign": GPSignPolicy, "gp-regression": GPRegressionPolicy,
                "gp-transient": GPTransientPolicy}
 
 
-def make_policy(name: str, model: MisalignmentModel | None = None) -> Any:
-    """Build a policy by its CLI name; the GP policies need a fitted model."""
+def make_policy(name: str, model: MisalignmentModel | None = None,
+                config: PegInHoleConfig | None = None) -> Any:
+    """Build a policy by its CLI name; the GP policies need a fitted model. The analytic
+    baseline takes the nominal peg and hole radii from `config` (default: the paper's): it
+    knows the geometry, not the variant's errors."""
     if name == "lfd":
         return LfDPolicy()
     if name == "spiral":
         return SpiralSearchPolicy()
+    if name == "analytic":
+        g = (config or PegInHoleConfig()).geometry
+        return AnalyticPolicy(g.peg_radius_m, g.hole_radius_m)
     if name in GP_POLICIES:
         if model is None:
             raise ValueError(f"policy {name!r} needs a trained model (pih train)")
