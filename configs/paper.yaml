@@ -13,6 +13,11 @@ geometry:
   ring_segments: 48  # [count] convex wall wedges around the bore; >= 8 and a multiple of 4
   surface_outer_radius_m: 0.045  # [m] outer radius of the flat top surface; > 0
   friction: 0.3  # [1] Coulomb sliding friction coefficient peg/hole; >= 0
+  hole_tilt_rad: 0.0  # [rad] hole axis tilted from world z by this (the approach stays along -z); >= 0
+  hole_tilt_direction_rad: 0.0  # [rad] azimuth from +x toward which the hole axis leans
+  grasp_offset_m: [0.0, 0.0]  # [m] peg axis off the sensor axis, x y in the flange frame (fixed: a calibration error)
+  grasp_tilt_rad: 0.0  # [rad] peg axis tilted in the gripper by this (fixed); >= 0
+  grasp_tilt_direction_rad: 0.0  # [rad] azimuth from +x toward which the peg axis (tip to sensor) leans
 wrist:
   stiffness_n_per_m: [10000.0, 10000.0, 2000.0]  # [N/m] Kx Ky Kz
   rotational_stiffness_nm_per_rad: 20000.0  # [N·m/rad] each axis; stiff vs contact; > 0
@@ -21,6 +26,7 @@ wrist:
   rotational_armature_kg_m2: 0.01  # [kg·m²] apparent rotational inertia of the arm; >= 0
   control_rate_hz: 280.0  # [Hz] paper: the robot's default control rate; > 0
   substeps: 4  # [count] physics steps per control tick (timestep = 1/(rate*substeps)); >= 1
+  pose_repeatability_m: 0.0  # [m] ± pose repeatability (3σ): each lateral move lands N(0, (r/3)²) per axis off its target (paper robot: 3e-5); >= 0
 contact:
   solref_timeconst_s: 0.002  # [s] contact spring time constant (>= 2 timesteps); > 0
   solref_dampratio: 1.0  # [1] contact damping ratio; > 0
@@ -33,6 +39,10 @@ sensor:
   force_noise_std_n: 0.0  # [N] Gaussian noise per force component; >= 0
   torque_noise_std_nm: 0.0  # [N·m] Gaussian noise per torque component; >= 0
   lowpass_cutoff_hz: 0.0  # [Hz] first-order low-pass cutoff (0 = no filter); >= 0
+  force_drift_n_per_sqrt_s: 0.0  # [N/√s] bias random walk per force component after the tare: std rate·√t; >= 0
+  torque_drift_nm_per_sqrt_s: 0.0  # [N·m/√s] bias random walk per torque component after the tare: std rate·√t; >= 0
+  force_resolution_n: 0.0  # [N] quantisation step of each force (0 = none); >= 0
+  torque_resolution_nm: 0.0  # [N·m] quantisation step of each torque (0 = none); >= 0
 gac:
   approach_speed_m_per_s: 0.02  # [m/s] reference velocity v along the approach axis; > 0
   gamma: 0.5  # [1] discount of the force integral; in the open interval (0, 1)
@@ -48,6 +58,10 @@ probe:
   timeout_s: 30.0  # [s] time cap of one probe (the paper recorded 30 s); > 0
   move_speed_m_per_s: 0.05  # [m/s] speed of retract and lateral repositioning moves; > 0
   settle_time_s: 0.05  # [s] dwell after a repositioning move before probing; >= 0
+  stop_rule: converged  # [choice] what ends a probe in contact: 'converged' (quasi-steady wrench) or 'contact_time' (contact_time_s after first contact); one of ('converged', 'contact_time')
+  contact_time_s: 0.05  # [s] with stop_rule 'contact_time': probe length after first contact; > 0
+  contact_window_s: 0.01  # [s] with stop_rule 'contact_time': the reported wrench is the mean over this last stretch; > 0
+  transient_segments: 4  # [count] equal stretches of the contact transient whose mean wrenches form the transient summary; >= 1
 episode:
   offset_range_m: 0.01  # [m] estimation error drawn from U[-r, r]^2 (paper: r = R); >= 0
   max_action_m: 0.01  # [m] bound of each lateral correction component per step; > 0
@@ -56,9 +70,16 @@ episode:
   insertion_depth_m: 0.005  # [m] peg tip this far below the top surface = inserted; > 0
   probe_cost: 0.01  # [1] reward subtracted per probe (insertion gives +1)
   observe_correction: false  # [bool] append accumulated correction (m) and probe index to the observation
+  observe_transient: false  # [bool] append the probe's transient summary (transient_segments mean wrenches, N and N·m) to the observation
 approach:
   mode: dmp  # [choice] "dmp": follow the DMP from the start; "hover": begin at rest there; one of ('dmp', 'hover')
   demonstration: ''  # [path] CSV/npz demonstration ("" = the one shipped with pih)
   start_xyz_m: [-0.1, 0.08, 0.15]  # [m] flange start, world frame (above the hover pose)
   start_jitter_m: 0.0  # [m] start drawn uniformly within ± this on each axis; >= 0
   duration_s: 0.0  # [s] DMP duration (0 = the demonstration's own); >= 0
+variation:
+  hole_tilt_max_rad: 0.0  # [rad] hole axis tilt drawn up to this, direction uniform; >= 0
+  grasp_offset_max_m: 0.0  # [m] re-grasp: peg axis offset drawn up to this, direction uniform; >= 0
+  grasp_tilt_max_rad: 0.0  # [rad] re-grasp: peg axis tilt drawn up to this, direction uniform; >= 0
+  friction_range: [0.0, 0.0]  # [1] friction drawn U[lo, hi] (hi = 0: geometry.friction)
+  rotational_stiffness_range_nm_per_rad: [0.0, 0.0]  # [N·m/rad] wrist rotational stiffness drawn log-uniformly in [lo, hi] (hi = 0: wrist.rotational_stiffness_nm_per_rad)

@@ -72,6 +72,17 @@ class GeometryConfig:
                              multiple_of=4)
     surface_outer_radius_m: float = key(0.045, "m", "outer radius of the flat top surface", gt=0)
     friction: float = key(0.3, "1", "Coulomb sliding friction coefficient peg/hole", ge=0)
+    hole_tilt_rad: float = key(0.0, "rad", "hole axis tilted from world z by this (the approach "
+                               "stays along -z)", ge=0)
+    hole_tilt_direction_rad: float = key(0.0, "rad", "azimuth from +x toward which the hole "
+                                         "axis leans")
+    grasp_offset_m: tuple[float, float] = key(
+        (0.0, 0.0), "m", "peg axis off the sensor axis, x y in the flange frame (fixed: a "
+        "calibration error)")
+    grasp_tilt_rad: float = key(0.0, "rad", "peg axis tilted in the gripper by this (fixed)",
+                                ge=0)
+    grasp_tilt_direction_rad: float = key(0.0, "rad", "azimuth from +x toward which the peg "
+                                          "axis (tip to sensor) leans")
 
     @property
     def hole_radius_m(self) -> float:
@@ -94,6 +105,9 @@ class WristConfig:
     control_rate_hz: float = key(280.0, "Hz", "paper: the robot's default control rate", gt=0)
     substeps: int = key(4, "count", "physics steps per control tick "
                         "(timestep = 1/(rate*substeps))", ge=1)
+    pose_repeatability_m: float = key(0.0, "m", "± pose repeatability (3σ): each lateral move "
+                                      "lands N(0, (r/3)²) per axis off its target (paper robot: "
+                                      "3e-5)", ge=0)
 
     @property
     def control_dt_s(self) -> float:
@@ -130,6 +144,13 @@ class SensorConfig:
     torque_noise_std_nm: float = key(0.0, "N·m", "Gaussian noise per torque component", ge=0)
     lowpass_cutoff_hz: float = key(0.0, "Hz", "first-order low-pass cutoff (0 = no filter)",
                                    ge=0)
+    force_drift_n_per_sqrt_s: float = key(0.0, "N/√s", "bias random walk per force component "
+                                          "after the tare: std rate·√t", ge=0)
+    torque_drift_nm_per_sqrt_s: float = key(0.0, "N·m/√s", "bias random walk per torque "
+                                            "component after the tare: std rate·√t", ge=0)
+    force_resolution_n: float = key(0.0, "N", "quantisation step of each force (0 = none)", ge=0)
+    torque_resolution_nm: float = key(0.0, "N·m", "quantisation step of each torque (0 = none)",
+                                      ge=0)
 
 
 @dataclass(frozen=True)
@@ -213,6 +234,26 @@ class ApproachConfig:
 
 
 @dataclass(frozen=True)
+class VariationConfig:
+    """Task variants drawn per episode at reset (all 0 = none drawn: the env's random stream
+    is then what it is without this section). Each tilt or offset is drawn as a magnitude
+    U[0, max] toward a direction U[0, 2π) and added, as a vector, to the fixed value in
+    `geometry`; a range (lo, hi) with hi > 0 replaces the fixed value by a draw from it."""
+
+    hole_tilt_max_rad: float = key(0.0, "rad", "hole axis tilt drawn up to this, direction "
+                                   "uniform", ge=0)
+    grasp_offset_max_m: float = key(0.0, "m", "re-grasp: peg axis offset drawn up to this, "
+                                    "direction uniform", ge=0)
+    grasp_tilt_max_rad: float = key(0.0, "rad", "re-grasp: peg axis tilt drawn up to this, "
+                                    "direction uniform", ge=0)
+    friction_range: tuple[float, float] = key((0.0, 0.0), "1", "friction drawn U[lo, hi] "
+                                              "(hi = 0: geometry.friction)")
+    rotational_stiffness_range_nm_per_rad: tuple[float, float] = key(
+        (0.0, 0.0), "N·m/rad", "wrist rotational stiffness drawn log-uniformly in [lo, hi] "
+        "(hi = 0: wrist.rotational_stiffness_nm_per_rad)")
+
+
+@dataclass(frozen=True)
 class PegInHoleConfig:
     """The whole resolved configuration."""
 
@@ -224,6 +265,7 @@ class PegInHoleConfig:
     probe: ProbeConfig = field(default_factory=ProbeConfig)
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
     approach: ApproachConfig = field(default_factory=ApproachConfig)
+    variation: VariationConfig = field(default_factory=VariationConfig)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         out: dict[str, dict[str, Any]] = {}
@@ -240,6 +282,15 @@ class PegInHoleConfig:
         payload = self.to_dict()
         payload.pop("sensor")
         payload.pop("approach")
+        # Keys added after models were first trained count only when set away from their
+        # defaults, so a configuration that does not use them keeps the hash it had before
+        # they existed (trained models stay valid).
+        defaults = PegInHoleConfig().to_dict()
+        for section, name in VARIANT_KEYS + LATER_KEYS:
+            if section in payload and payload[section][name] == defaults[section][name]:
+                del payload[section][name]
+        if not payload["variation"]:
+            payload.pop("variation")
         return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
 
     def replace(self, **overrides: Any) -> PegInHoleConfig:
@@ -250,8 +301,47 @@ class PegInHoleConfig:
 _SECTION_TYPES = {
     "geometry": GeometryConfig, "wrist": WristConfig, "contact": ContactConfig,
     "sensor": SensorConfig, "gac": GACConfig, "probe": ProbeConfig, "episode": EpisodeConfig,
-    "approach": ApproachConfig,
+    "approach": ApproachConfig, "variation": VariationConfig,
 }
+
+
+# Keys of the task variants (issue 11): off at their defaults; see `config_hash`.
+VARIANT_KEYS = (
+    [("geometry", k) for k in ("hole_tilt_rad", "hole_tilt_direction_rad", "grasp_offset_m",
+                               "grasp_tilt_rad", "grasp_tilt_direction_rad")]
+    + [("wrist", "pose_repeatability_m")]
+    + [("variation", f.name) for f in fields(VariationConfig)])
+
+# Keys of the probe stop rules and the transient observation (issue 14): neutral at their
+# defaults, which reproduce the converged probe; see `config_hash`.
+LATER_KEYS = ([("probe", k) for k in ("stop_rule", "contact_time_s", "contact_window_s",
+                                      "transient_segments")]
+              + [("episode", "observe_transient")])
+
+# Named presets (`build_config("tilted")`): YAML files shipped inside the package; configs/
+# links to them.
+PRESETS_DIR = Path(__file__).resolve().parent / "presets"
+
+
+def preset_names() -> list[str]:
+    """Names of the packaged presets, e.g. "tilted" for peg_env/presets/tilted.yaml."""
+    return sorted(path.stem for path in PRESETS_DIR.glob("*.yaml"))
+
+
+def resolve_config_path(name_or_path: str | Path) -> Path:
+    """A YAML path as given, or, for a bare name (no path separator, no .yaml/.yml suffix)
+    that is not an existing file, the packaged preset of that name."""
+    path = Path(name_or_path)
+    text = str(name_or_path)
+    is_name = (isinstance(name_or_path, str) and "/" not in text and "\\" not in text
+               and path.suffix not in (".yaml", ".yml") and not path.exists())
+    if not is_name:
+        return path
+    preset = PRESETS_DIR / f"{text}.yaml"
+    if not preset.is_file():
+        raise ConfigError(f"unknown config preset {text!r}; expected a YAML file path or one "
+                          f"of the presets {preset_names()}")
+    return preset
 
 
 def _key_index() -> dict[str, str]:
@@ -321,13 +411,14 @@ def build_config(base: dict[str, Any] | str | Path | PegInHoleConfig | None = No
                  **overrides: Any) -> PegInHoleConfig:
     """Resolve a configuration from defaults, a YAML path or nested dict, and overrides.
 
+    `base` may also name a packaged preset (``"tilted"``; see `resolve_config_path`).
     Overrides may name a key alone (``gamma=0.4``) when the name is unique, or with its section
     (``gac__gamma=0.4``). Unknown sections or keys raise `ConfigError` naming them.
     """
     if isinstance(base, PegInHoleConfig):
         nested: dict[str, Any] = base.to_dict()
     elif isinstance(base, str | Path):
-        nested = load_yaml(base)
+        nested = load_yaml(resolve_config_path(base))
     elif base is None:
         nested = {}
     elif isinstance(base, dict):
@@ -421,6 +512,45 @@ def _check_relations(c: PegInHoleConfig) -> None:
              a.start_xyz_m, "above the hover pose (z > peg_length_m + hover_height_m)")
     _require(a.start_jitter_m < 0.5 * (a.start_xyz_m[2] - g.peg_length_m),
              "approach.start_jitter_m", a.start_jitter_m, "in [0, half the start height)")
+    _check_variants(c)
+
+
+def min_ring_segments(hole_radius_m: float, radial_clearance_m: float) -> int:
+    """Fewest wedges (a multiple of 4, >= 8) whose polygon's corner error
+    r (1/cos(π/N) - 1) (`scene.polygon_radius_error_m`) is below a quarter of the clearance."""
+    n = math.pi / math.acos(1.0 / (1.0 + 0.25 * radial_clearance_m / hole_radius_m))
+    return max(8, 4 * (math.floor(n / 4) + 1))
+
+
+def _check_variants(c: PegInHoleConfig) -> None:
+    """Checks of the task-variant keys: the bore polygon against the clearance, the hover pose
+    against the tilts, the grasp within the peg, and the draw ranges."""
+    g, p, e, v = c.geometry, c.probe, c.episode, c.variation
+    corner_m = g.hole_radius_m * (1.0 / math.cos(math.pi / g.ring_segments) - 1.0)
+    _require(corner_m < 0.25 * g.radial_clearance_m, "geometry.ring_segments", g.ring_segments,
+             f"at least {min_ring_segments(g.hole_radius_m, g.radial_clearance_m)}: the bore "
+             f"polygon's corner error r(1/cos(π/N)-1) = {corner_m * 1e6:.1f} µm must stay below "
+             f"a quarter of radial_clearance_m ({0.25 * g.radial_clearance_m * 1e6:.1f} µm)")
+    hole_tilt = g.hole_tilt_rad + v.hole_tilt_max_rad
+    grasp_tilt = g.grasp_tilt_rad + v.grasp_tilt_max_rad
+    _require(hole_tilt < 0.25 and grasp_tilt < 0.25, "geometry.hole_tilt_rad/grasp_tilt_rad",
+             (hole_tilt, grasp_tilt), "below 0.25 rad each, fixed plus variation maximum")
+    drop_m = ((e.divergence_limit_m + g.peg_radius_m) * math.tan(hole_tilt)
+              + g.peg_radius_m * math.sin(grasp_tilt))
+    _require(p.hover_height_m > drop_m, "probe.hover_height_m", p.hover_height_m,
+             f"above the tilted plate's rise within divergence_limit_m plus the tilted peg's "
+             f"edge drop ({drop_m:.4g} m), so that the hover pose is out of contact")
+    grasp_m = math.hypot(*g.grasp_offset_m) + v.grasp_offset_max_m
+    _require(grasp_m < g.peg_radius_m, "geometry.grasp_offset_m", g.grasp_offset_m,
+             f"within the peg: |offset| + variation.grasp_offset_max_m < peg_radius_m "
+             f"({g.peg_radius_m})")
+    lo, hi = v.friction_range
+    _require(0 <= lo <= hi, "variation.friction_range", v.friction_range,
+             "0 <= lo <= hi ((0, 0) = use geometry.friction)")
+    lo, hi = v.rotational_stiffness_range_nm_per_rad
+    _require((lo, hi) == (0, 0) or 0 < lo <= hi, "variation.rotational_stiffness_range_nm_per_rad",
+             v.rotational_stiffness_range_nm_per_rad,
+             "0 < lo <= hi, or (0, 0) = use wrist.rotational_stiffness_nm_per_rad")
 
 
 def units_table(config: PegInHoleConfig) -> list[tuple[str, Any, str]]:

@@ -15,6 +15,7 @@ from .approach import DMPApproach, demonstration_path
 from .config import PegInHoleConfig, build_config
 from .physics import PegPhysics, SimulationUnstable
 from .probe import Prober, ProbeResult
+from .scene import grasp_pose, tilt_quat, tilt_vector
 from .sensor import WrenchSensor
 
 WRENCH_LABELS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
@@ -135,9 +136,15 @@ class PegInHoleEnv(gym.Env):
         self.render_mode = render_mode
         c = self.config
         self.physics = PegPhysics(c)
-        self.sensor = WrenchSensor(c.sensor.force_noise_std_n, c.sensor.torque_noise_std_nm,
-                                   c.sensor.lowpass_cutoff_hz, c.wrist.control_dt_s)
+        s = c.sensor
+        self.sensor = WrenchSensor(s.force_noise_std_n, s.torque_noise_std_nm,
+                                   s.lowpass_cutoff_hz, c.wrist.control_dt_s,
+                                   s.force_drift_n_per_sqrt_s, s.torque_drift_nm_per_sqrt_s,
+                                   s.force_resolution_n, s.torque_resolution_nm)
         self.prober = Prober(c, self.physics, self.sensor)
+        self.prober.pose_error_xy = np.zeros(2)  # the robot's repeatability error (m)
+        self._variant: dict[str, float] = {}
+        self._apply_variant(draw=False)  # the fixed variant (geometry keys), until reset
         bound = np.float32(c.episode.max_action_m)
         self.action_space = spaces.Box(-bound, bound, shape=(2,), dtype=np.float32)
         obs_dim = (6 + 6 * c.probe.transient_segments * c.episode.observe_transient
@@ -166,6 +173,8 @@ class PegInHoleEnv(gym.Env):
                              "expected 'offset' and/or 'hole_xy'")
         estimate = hole_xy + offset
         self._reset_episode_state(hole_xy, estimate)
+        self._apply_variant(draw=True)
+        self.prober.pose_error_xy = np.zeros(2)
         try:
             self._approach(hole_xy, self._hover_pose(estimate))
         except SimulationUnstable as exc:  # reset cannot end an episode: refuse clearly
@@ -178,6 +187,12 @@ class PegInHoleEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         return self._last_obs.copy(), self._info()
+
+    def variant_params(self) -> dict[str, float]:
+        """This episode's task variant (drawn at `reset`, or the fixed configuration), as a
+        flat dict of floats with units in the names: the hole's tilt and its direction, the
+        grasp's offset and tilt, friction and the wrist's rotational stiffness."""
+        return dict(self._variant)
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         self._require_running("step")
@@ -357,6 +372,48 @@ class PegInHoleEnv(gym.Env):
 
     # -- helpers -------------------------------------------------------------------------------
 
+    def _apply_variant(self, draw: bool) -> None:
+        """Set this episode's task variant on the compiled model: the fixed values of the
+        `geometry`/`wrist` keys plus, with `draw`, the `variation` draws from `np_random`.
+        Each draw happens only when its range is on, always in the same order, after the
+        offset's draw and before the approach (which must meet the tilted hole and the
+        re-grasped peg): with every variation off the random stream is untouched."""
+        c, v = self.config, self.config.variation
+        rng = self.np_random if draw else None  # (the property would seed itself)
+        hole_tilt = tilt_vector(c.geometry.hole_tilt_rad, c.geometry.hole_tilt_direction_rad)
+        grasp_offset = np.array(c.geometry.grasp_offset_m, dtype=float)
+        grasp_tilt = tilt_vector(c.geometry.grasp_tilt_rad, c.geometry.grasp_tilt_direction_rad)
+        friction, stiffness = None, None
+        if draw:
+            for vector, bound in ((hole_tilt, v.hole_tilt_max_rad),
+                                  (grasp_offset, v.grasp_offset_max_m),
+                                  (grasp_tilt, v.grasp_tilt_max_rad)):
+                if bound > 0:
+                    vector += tilt_vector(rng.uniform(0.0, bound), rng.uniform(0.0, 2 * np.pi))
+            if v.friction_range[1] > 0:
+                friction = float(rng.uniform(*v.friction_range))
+            lo, hi = v.rotational_stiffness_range_nm_per_rad
+            if hi > 0:
+                stiffness = float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
+        grasp_on = bool(np.any(grasp_offset != 0) or np.any(grasp_tilt != 0))
+        self.physics.apply_variant(
+            hole_quat=tilt_quat(hole_tilt) if np.any(hole_tilt != 0) else None,
+            grasp=grasp_pose(c, grasp_offset, grasp_tilt) if grasp_on else None,
+            friction=friction, rotational_stiffness_nm_per_rad=stiffness)
+
+        def polar(vector: NDArray[np.float64]) -> tuple[float, float]:
+            return float(np.hypot(*vector)), float(np.arctan2(vector[1], vector[0]))
+
+        (tilt, tilt_dir), (gtilt, gtilt_dir) = polar(hole_tilt), polar(grasp_tilt)
+        self._variant = {
+            "hole_tilt_rad": tilt, "hole_tilt_direction_rad": tilt_dir,
+            "grasp_offset_x_m": float(grasp_offset[0]), "grasp_offset_y_m": float(grasp_offset[1]),
+            "grasp_tilt_rad": gtilt, "grasp_tilt_direction_rad": gtilt_dir,
+            "friction": c.geometry.friction if friction is None else friction,
+            "rotational_stiffness_nm_per_rad": (c.wrist.rotational_stiffness_nm_per_rad
+                                                if stiffness is None else stiffness),
+        }
+
     def _reset_episode_state(self, hole_xy: NDArray[np.float64],
                              estimate_xy: NDArray[np.float64]) -> None:
         self._hole_xy = np.array(hole_xy, dtype=float)
@@ -405,6 +462,7 @@ class PegInHoleEnv(gym.Env):
             "estimate_xy": self._estimate_xy.copy(),
             "approach_time": self._approach_time,
             "approach_contacts": self._approach_contacts,
+            "variant": self.variant_params(),
             "probe_stop": self._probe_stop,
             "time_split_s": self._time_split.copy(),
         }

@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .config import PegInHoleConfig
-from .scene import FT_SITE, HOLE_BODY, JOINTS, PEG_BODY, PEG_GEOM, build_mjcf
+from .scene import FT_SITE, HOLE_BODY, JOINTS, PEG_BODY, PEG_GEOM, build_mjcf, rotational_gains
 
 # Warnings that mean the integration went wrong, not just that a buffer was large.
 _INSTABILITY_WARNINGS = (
@@ -50,6 +50,62 @@ class PegPhysics:
         self._torque_adr = m.sensor_adr[torque_id]
         self._raw = np.zeros(6)
         self._warning_base = [0] * len(_INSTABILITY_WARNINGS)
+        # The compiled (nominal) values a task variant changes in place; `apply_variant` writes
+        # these back when a variant is off, so an env without variants runs on the exact
+        # compiled model.
+        self._rot_actuators = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, j)
+                                        for j in JOINTS[3:]])
+        self._base = {
+            "friction": m.geom_friction[:, 0].copy(),
+            "geom_pos": m.geom_pos[self._peg_geom].copy(),
+            "geom_quat": m.geom_quat[self._peg_geom].copy(),
+            "body_ipos": m.body_ipos[self._peg_body].copy(),
+            "body_iquat": m.body_iquat[self._peg_body].copy(),
+            "gainprm": m.actuator_gainprm[self._rot_actuators].copy(),
+            "biasprm": m.actuator_biasprm[self._rot_actuators].copy(),
+        }
+        self._hole_quat = np.array([1.0, 0.0, 0.0, 0.0])
+        self._tip_local = np.array([0.0, 0.0, -self.peg_length_m])  # peg tip in the site frame
+        self._grasp_moved = False
+
+    def apply_variant(self, hole_quat: NDArray[np.float64] | None = None,
+                      grasp: tuple[NDArray[np.float64], NDArray[np.float64],
+                                   NDArray[np.float64]] | None = None,
+                      friction: float | None = None,
+                      rotational_stiffness_nm_per_rad: float | None = None) -> None:
+        """Change the compiled model in place for one episode (no recompilation); None keeps
+        the compiled value. `hole_quat` (w, x, y, z) is the hole's orientation (its top-centre
+        pivot stays at the mocap position; set at `reset`); `grasp` = (geom centre, geom quat,
+        tip position) of the peg relative to the sensor site (`scene.grasp_pose`); `friction`
+        the sliding coefficient of every geom (a pair uses the larger of its two); the
+        rotational stiffness sets each hinge actuator's kp and its critically damped kv. Call
+        before `reset`, which starts the episode on the changed model."""
+        m, b = self.model, self._base
+        self._hole_quat = (np.array([1.0, 0.0, 0.0, 0.0]) if hole_quat is None
+                           else np.asarray(hole_quat, dtype=float))
+        m.geom_friction[:, 0] = b["friction"] if friction is None else friction
+        if rotational_stiffness_nm_per_rad is None:
+            m.actuator_gainprm[self._rot_actuators] = b["gainprm"]
+            m.actuator_biasprm[self._rot_actuators] = b["biasprm"]
+        else:
+            kp, kv = rotational_gains(self.config, rotational_stiffness_nm_per_rad)
+            m.actuator_gainprm[self._rot_actuators, 0] = kp
+            m.actuator_biasprm[self._rot_actuators, 1] = -kp
+            m.actuator_biasprm[self._rot_actuators, 2] = -kv
+        if grasp is None and not self._grasp_moved:
+            return
+        if grasp is None:
+            geom_pos, geom_quat = b["geom_pos"], b["geom_quat"]
+            self._tip_local = np.array([0.0, 0.0, -self.peg_length_m])
+        else:
+            geom_pos, geom_quat, self._tip_local = (np.asarray(v, dtype=float) for v in grasp)
+        # The peg is the body's only geom: its centre of mass and principal axes follow it.
+        m.geom_pos[self._peg_geom] = geom_pos
+        m.geom_quat[self._peg_geom] = geom_quat
+        m.body_ipos[self._peg_body] = geom_pos if grasp is not None else b["body_ipos"]
+        m.body_iquat[self._peg_body] = geom_quat if grasp is not None else b["body_iquat"]
+        mujoco.mj_setConst(m, self.data)  # inertia-derived constants (scratch use of data)
+        self._grasp_moved = grasp is not None
 
     @property
     def time_s(self) -> float:
@@ -61,6 +117,7 @@ class PegPhysics:
         mujoco.mj_resetData(self.model, self.data)
         self._warning_base = [self.data.warning[w].number for w in _INSTABILITY_WARNINGS]
         self.data.mocap_pos[self._mocap] = [hole_xy[0], hole_xy[1], 0.0]
+        self.data.mocap_quat[self._mocap] = self._hole_quat
         self.data.qpos[self._qpos_adr] = flange_pose
         self.data.ctrl[:] = flange_pose
         mujoco.mj_forward(self.model, self.data)
@@ -106,13 +163,15 @@ class PegPhysics:
         return self.data.qpos[self._qpos_adr].copy()
 
     def peg_tip_z(self) -> float:
-        """Height of the peg's bottom face centre above the hole's top surface (m)."""
-        return float(self.data.site_xpos[self._site][2] - self.peg_length_m)
+        """Height of the peg's bottom face centre above the hole's top surface (m), with the
+        grasp (`apply_variant`) but neglecting the wrist's own small rotation."""
+        return float(self.data.site_xpos[self._site][2] + self._tip_local[2])
 
     def peg_tip_xyz(self) -> NDArray[np.float64]:
-        """World position of the peg's bottom face centre (m), following the peg's tilt."""
-        axis = self.data.site_xmat[self._site].reshape(3, 3)[:, 2]
-        return self.data.site_xpos[self._site] - self.peg_length_m * axis
+        """World position of the peg's bottom face centre (m), following the peg's tilt and
+        the grasp."""
+        rot = self.data.site_xmat[self._site].reshape(3, 3)
+        return self.data.site_xpos[self._site] + rot @ self._tip_local
 
     def hole_xy(self) -> NDArray[np.float64]:
         return self.data.mocap_pos[self._mocap][:2].copy()

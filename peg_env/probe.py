@@ -194,9 +194,18 @@ class Prober:
         """Ramp the commanded pose linearly to `target` at the move speed, then dwell.
 
         Returns the peak contact force seen (N), so a move that scrapes the hole is not hidden.
+        With `wrist.pose_repeatability_m` = ±r (3σ) a lateral move lands N(0, (r/3)²) per axis
+        off its target, drawn from `rng`; the error replaces the previous move's (kept in
+        `pose_error_xy`) instead of accumulating, as a robot's repeatability does.
         """
         p = self.config.probe
         start = self.commanded.copy()
+        repeatability = self.config.wrist.pose_repeatability_m
+        if repeatability > 0 and np.any(target[:2] != start[:2]):
+            previous = getattr(self, "pose_error_xy", np.zeros(2))
+            self.pose_error_xy = rng.normal(0.0, repeatability / 3.0, 2)
+            target = target.copy()
+            target[:2] += self.pose_error_xy - previous
         distance = float(np.linalg.norm(target[:3] - start[:3]))
         ticks = max(1, int(np.ceil(distance / (p.move_speed_m_per_s * self.dt))))
         ticks += round(p.settle_time_s / self.dt)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .config import PegInHoleConfig
 
@@ -130,6 +131,59 @@ def build_mjcf(config: PegInHoleConfig) -> str:
   </sensor>
 </mujoco>
 """
+
+
+# -- task variants: the pose of the hole, the grasp, the wrist's rotational gains ---------------
+# Applied to the compiled model in place at reset (see `peg_env.physics.PegPhysics.apply_variant`),
+# so a per-episode draw never recompiles; `build_mjcf` always compiles the nominal scene.
+
+
+def tilt_quat(tilt_xy_rad: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Unit quaternion (w, x, y, z) that leans the z axis by |t| toward azimuth atan2(t_y, t_x):
+    a rotation by |t| about the horizontal axis (-t_y, t_x, 0)/|t|, so that z becomes
+    (sin|t| cos φ, sin|t| sin φ, cos|t|). The tilt vector t = α (cos φ, sin φ) (rad)."""
+    tx, ty = float(tilt_xy_rad[0]), float(tilt_xy_rad[1])
+    angle = math.hypot(tx, ty)
+    if angle == 0.0:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    s = math.sin(angle / 2) / angle
+    return np.array([math.cos(angle / 2), -ty * s, tx * s, 0.0])
+
+
+def tilt_vector(angle_rad: float, direction_rad: float) -> NDArray[np.float64]:
+    """The tilt vector α (cos φ, sin φ) of a tilt by α toward azimuth φ (rad)."""
+    return angle_rad * np.array([math.cos(direction_rad), math.sin(direction_rad)])
+
+
+def quat_rotate(quat: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotate the 3-vector v by the unit quaternion (w, x, y, z)."""
+    w, u = quat[0], np.asarray(quat[1:], dtype=float)
+    v = np.asarray(v, dtype=float)
+    return v + 2.0 * np.cross(u, np.cross(u, v) + w * v)
+
+
+def grasp_pose(config: PegInHoleConfig, offset_xy_m: NDArray[np.float64],
+               tilt_xy_rad: NDArray[np.float64]
+               ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Where the gripper holds the peg, in the frame of the F/T sensor site (= the peg body's
+    frame): the peg's top-face centre sits at (offset, 0) and its axis is tilted by `tilt_xy`
+    (`tilt_quat`). Returns the peg geom's centre and quaternion and the peg tip's position
+    (bottom-face centre), all relative to the site; the centred grasp gives (0, 0, -L/2),
+    identity, (0, 0, -L)."""
+    length = config.geometry.peg_length_m
+    quat = tilt_quat(tilt_xy_rad)
+    top = np.array([offset_xy_m[0], offset_xy_m[1], 0.0])
+    return (top + quat_rotate(quat, np.array([0.0, 0.0, -length / 2])), quat,
+            top + quat_rotate(quat, np.array([0.0, 0.0, -length])))
+
+
+def rotational_gains(config: PegInHoleConfig, stiffness_nm_per_rad: float) -> tuple[float, float]:
+    """(kp, kv) of each rotational position actuator for a rotational stiffness k: kp = k and
+    kv = 2 ζ sqrt(k I) with I the rotating inertia, exactly as `build_mjcf` compiles them."""
+    g, w = config.geometry, config.wrist
+    inertia = (_peg_inertia_about_top(g.peg_mass_kg, g.peg_radius_m, g.peg_length_m) + 1e-4
+               + w.rotational_armature_kg_m2)
+    return stiffness_nm_per_rad, 2.0 * w.damping_ratio * math.sqrt(stiffness_nm_per_rad * inertia)
 
 
 def _peg_inertia_about_top(mass: float, radius: float, length: float) -> float:

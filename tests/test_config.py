@@ -26,7 +26,7 @@ from peg_env.config import (
 PAPER_YAML = Path(__file__).resolve().parents[1] / "configs" / "paper.yaml"
 DEFAULT_CONFIG_HASH = "a8f78e368db326a0"  # the defaults as of the metadata refactor; see below
 SI_UNITS = {"m", "N", "N·m", "s", "kg", "Hz", "N/m", "N·m/rad", "kg·m²", "m/s", "m/(N·s)",
-            "1", "1, 1, m", "count", "bool", "path", "choice"}
+            "1", "1, 1, m", "count", "bool", "path", "choice", "rad", "N/√s", "N·m/√s"}
 ALL_FIELDS = [(section, f) for section, cls in _SECTION_TYPES.items() for f in fields(cls)]
 
 
@@ -191,3 +191,12 @@ def test_malformed_yaml_raises(tmp_path: Path, text: str) -> None:
 def test_missing_file_raises() -> None:
     with pytest.raises(ConfigError, match="not found"):
         build_config("/no/such/config.yaml")
+
+
+def test_keys_added_later_count_in_the_hash_only_when_set() -> None:
+    base = build_config().config_hash()
+    assert build_config(observe_transient=False, stop_rule="converged").config_hash() == base
+    # a model trained on early-stopped probes must not pass for a converged-probe model
+    assert build_config(stop_rule="contact_time").config_hash() != base
+    assert build_config(stop_rule="contact_time", contact_time_s=0.02).config_hash() != \
+        build_config(stop_rule="contact_time", contact_time_s=0.05).config_hash()

@@ -1,0 +1,1 @@
+../peg_env/presets/friction.yaml

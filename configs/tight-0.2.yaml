@@ -1,0 +1,1 @@
+../peg_env/presets/tight-0.2.yaml
