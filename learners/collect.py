@@ -376,3 +376,21 @@ def load_dataset(path: str | Path) -> Dataset:
     traces = {k: arrays[k] for k in TRACE_KEYS if k in arrays} or None
     optional = {k: arrays.get(k) for k in OPTIONAL_KEYS}
     return Dataset(traces=traces, meta=meta, **optional, **{k: arrays[k] for k in ARRAY_KEYS})
+
+
+def collect_once(plan: CollectionPlan, out: str | Path, workers: int | None = None,
+                 resume: bool = False,
+                 progress: Callable[[int, int], None] | None = None) -> Dataset:
+    """Collect `plan` into `out` and load it; with `resume`, reuse a finished file (or finish
+    its chunks), refusing one another plan (config, size, seed) produced, so a work folder left
+    by a different run is never mistaken for this one's data."""
+    out = Path(out)
+    if not resume:
+        discard_partial(out)
+    if not (resume and out.exists()):
+        collect(plan, out, workers=workers, resume=resume, overwrite=True, progress=progress)
+    dataset = load_dataset(out)
+    if dataset.meta.get("plan_fingerprint") != plan.fingerprint():
+        raise DatasetError(f"{out} was collected with another configuration, size or seed; "
+                           "delete it, use another work folder, or run without resume")
+    return dataset

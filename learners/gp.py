@@ -232,6 +232,7 @@ class MisalignmentModel(BaseEstimator):
 
     Attributes set by ``fit``: ``x_mean_``, ``x_scale_``, ``W_train_``, ``D_train_``,
     ``regressors_``, ``classifiers_``, ``gpc_train_idx_`` (rows used per classifier),
+    ``thetas_`` (the log-hyper-parameters found or given),
     ``fit_warnings_`` (ConvergenceWarnings with the reason they are harmless, or None).
     """
 
@@ -306,8 +307,15 @@ class MisalignmentModel(BaseEstimator):
         return k
 
     # --------------------------------------------------------------------- fit
-    def fit(self, W: Any, D: Any) -> MisalignmentModel:
-        """Fit both axes; ``D[:, i] == 0`` rows are left out of the sign classifier (no label)."""
+    def fit(self, W: Any, D: Any,
+            thetas: tuple[list[np.ndarray], list[np.ndarray]] | None = None
+            ) -> MisalignmentModel:
+        """Fit both axes; ``D[:, i] == 0`` rows are left out of the sign classifier (no label).
+
+        ``thetas`` (another fitted model's ``thetas_``: the regressors' and classifiers'
+        log-hyper-parameters) skips the hyper-parameter search, e.g. to refit many random splits
+        of one study cheaply with the hyper-parameters found on the first.
+        """
         self._check_params()
         W = _check_W(W)
         D = _check_D(D, W.shape[0])
@@ -363,12 +371,21 @@ class MisalignmentModel(BaseEstimator):
                 )
             )
 
-        with threadpool_limits(limits=self.blas_threads):
-            results = Parallel(n_jobs=self.n_jobs)(
-                delayed(_run_quietly)(f, tuple(args), tag) for tag, f, *args in jobs
-            )
-        thetas = [np.asarray(t, dtype=np.float64) for t, _ in results]
-        self.fit_warnings_ = self._handle_warnings([r for _, recs in results for r in recs])
+        if thetas is not None:  # no search: the given log-hyper-parameters
+            gpr_fixed, gpc_fixed = thetas
+            thetas = [np.asarray(t, dtype=np.float64) for t in [*gpr_fixed, *gpc_fixed]]
+            if len(thetas) != len(jobs):
+                raise ValueError(f"thetas must hold {len(AXES)} regressor and "
+                                 f"{len(AXES)} classifier theta arrays")
+            self.fit_warnings_ = []
+        else:
+            with threadpool_limits(limits=self.blas_threads):
+                results = Parallel(n_jobs=self.n_jobs)(
+                    delayed(_run_quietly)(f, tuple(args), tag) for tag, f, *args in jobs
+                )
+            thetas = [np.asarray(t, dtype=np.float64) for t, _ in results]
+            self.fit_warnings_ = self._handle_warnings([r for _, recs in results for r in recs])
+        self.thetas_ = (thetas[: len(AXES)], thetas[len(AXES) :])
 
         self.W_train_ = W.copy()
         self.D_train_ = D.copy()

@@ -26,10 +26,11 @@ CONTACT_TIMES_S = (0.01, 0.025, 0.05, 0.1, 0.2)  # s, the study's prefix lengths
 CONVERGED = "converged"
 
 
-def prefix_wrench(dataset: Dataset, contact_time_s: float, window_s: float
+def prefix_wrench(dataset: Dataset, contact_time_s: float, window_s: float | None
                   ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """The wrench each probe would have reported had it stopped `contact_time_s` after first
-    contact (mean over the last `window_s`), and which probes reach that time in contact.
+    contact (mean over the last `window_s`; None: over the whole contact so far), and which
+    probes reach that time in contact.
 
     Needs traces at the control rate. Indices follow the `contact_time` stop rule: the trace's
     k-th sample (0-based) is read k+1 ticks after the probe starts; first contact is the sample
@@ -46,7 +47,7 @@ def prefix_wrench(dataset: Dataset, contact_time_s: float, window_s: float
     length = dataset.traces["trace_length"]
     start = np.rint(dataset.contact_start_s / dt).astype(float) - 1  # NaN stays NaN
     ticks = max(1, round(contact_time_s / dt))
-    window = max(1, min(ticks, round(window_s / dt)))
+    window = ticks + 1 if window_s is None else max(1, min(ticks, round(window_s / dt)))
     out = np.zeros((len(dataset), 6))
     valid = np.isfinite(start) & ~dataset.inserted
     for i in np.flatnonzero(valid):
@@ -58,25 +59,28 @@ def prefix_wrench(dataset: Dataset, contact_time_s: float, window_s: float
     return out, valid
 
 
-def contact_time_study(datasets: dict[str, Dataset], contact_times_s: tuple[float, ...] = (
-        CONTACT_TIMES_S), window_s: float = 0.01, n_splits: int = 50, subset: int = 600,
-        train_fraction: float = 0.75, seed: int = 0, model_factory: Any = None,
-        progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+def contact_time_study(series: dict[str, tuple[Dataset, float | None]],
+                       contact_times_s: tuple[float, ...] = CONTACT_TIMES_S,
+                       n_splits: int = 50, subset: int = 600, train_fraction: float = 0.75,
+                       seed: int = 0, model_factory: Any = None,
+                       progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
     """Sign accuracy and RMSE (mean and std over `n_splits` random splits of a random
-    `subset` of contact probes) per dataset label and contact time, plus "converged".
+    `subset` of contact probes) per series and contact time, plus "converged". A series is a
+    dataset and the window its prefix wrench is averaged over (s; None: the whole contact).
 
     The same probes and splits are used for every contact time of a dataset, so the curves
-    differ only by what the wrench held at that time."""
+    differ only by what the wrench held at that time. The GP hyper-parameters are searched on
+    each contact time's first split and held fixed for the others (a search per split would
+    cost 50 times more, and the spread over splits is then the data's, not the optimiser's)."""
     from .gp import MisalignmentModel
 
     factory = model_factory or (lambda s: MisalignmentModel(random_state=s))
     labels = [*(f"{t * 1e3:g} ms" for t in contact_times_s), CONVERGED]
-    results: dict[str, Any] = {"contact_times_s": list(contact_times_s), "window_s": window_s,
-                               "n_splits": n_splits, "subset": subset, "labels": labels,
-                               "datasets": {}}
-    total = len(datasets) * len(labels) * n_splits
+    results: dict[str, Any] = {"contact_times_s": list(contact_times_s), "n_splits": n_splits,
+                               "subset": subset, "labels": labels, "datasets": {}}
+    total = len(series) * len(labels) * n_splits
     done = 0
-    for name, dataset in datasets.items():
+    for name, (dataset, window_s) in series.items():
         features = [prefix_wrench(dataset, t, window_s) for t in contact_times_s]
         features.append((dataset.wrench, dataset.contact_mask))
         usable = np.logical_and.reduce([valid for _, valid in features]) & dataset.contact_mask
@@ -90,8 +94,10 @@ def contact_time_study(datasets: dict[str, Dataset], contact_times_s: tuple[floa
         per_time = {}
         for label, (W, _) in zip(labels, features, strict=True):
             metrics = np.zeros((n_splits, 4))  # acc x, acc y, rmse x, rmse y
+            thetas = None
             for k, (train, test, model_seed) in enumerate(splits):
-                model = factory(model_seed).fit(W[train], dataset.offset[train])
+                model = factory(model_seed).fit(W[train], dataset.offset[train], thetas=thetas)
+                thetas = model.thetas_  # searched on the first split, then held fixed
                 m = model.evaluate(W[test], dataset.offset[test])
                 metrics[k] = (m["sign_acc_x"], m["sign_acc_y"], m["rmse_x"], m["rmse_y"])
                 done += 1
@@ -101,7 +107,8 @@ def contact_time_study(datasets: dict[str, Dataset], contact_times_s: tuple[floa
                                "accuracy_std": metrics[:, :2].std(axis=0).tolist(),
                                "rmse_mean_m": metrics[:, 2:].mean(axis=0).tolist(),
                                "rmse_std_m": metrics[:, 2:].std(axis=0).tolist()}
-        results["datasets"][name] = {"n_usable": int(len(rows)), "metrics": per_time}
+        results["datasets"][name] = {"n_usable": int(len(rows)), "window_s": window_s,
+                                     "metrics": per_time}
     return results
 
 
@@ -118,3 +125,32 @@ def markdown_table(study: dict[str, Any]) -> str:
                          f"{acc[1]:.3f} ± {acc_sd[1]:.3f} | {rmse[0]:.2f} ± {rmse_sd[0]:.2f} | "
                          f"{rmse[1]:.2f} ± {rmse_sd[1]:.2f} |")
     return "\n".join(lines) + "\n"
+
+
+def shortest_sufficient_contact_time(study: dict[str, Any], series: str,
+                                     accuracy_loss: float = 0.01,
+                                     rmse_ratio: float = 1.2) -> float | None:
+    """The shortest studied contact time (s) whose mean sign accuracy is within
+    `accuracy_loss` of the converged probe's on both axes and whose RMSE is within
+    `rmse_ratio` times it; None if none is (the converged probe is then needed)."""
+    metrics = study["datasets"][series]["metrics"]
+    best = metrics[CONVERGED]
+    for t, label in zip(study["contact_times_s"], study["labels"], strict=False):
+        m = metrics[label]
+        if all(a >= b - accuracy_loss for a, b in zip(m["accuracy_mean"], best["accuracy_mean"],
+                                                       strict=True)) and \
+                all(r <= rmse_ratio * b for r, b in zip(m["rmse_mean_m"], best["rmse_mean_m"],
+                                                        strict=True)):
+            return float(t)
+    return None
+
+
+def time_split_means(records: list[Any]) -> dict[str, float]:
+    """Mean simulated time per phase (s) over the successful episodes, from
+    `EpisodeRecord.time_split_s` (`peg_env.env.TIME_SPLIT` order)."""
+    from peg_env.env import TIME_SPLIT
+
+    wins = np.array([r.time_split_s for r in records if r.success], dtype=float)
+    if wins.size == 0:
+        return {phase: float("nan") for phase in TIME_SPLIT}
+    return {phase: float(v) for phase, v in zip(TIME_SPLIT, wins.mean(axis=0), strict=True)}

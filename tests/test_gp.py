@@ -354,3 +354,13 @@ def test_model_io_refuses_config_hash_mismatch_without_force(saved, tmp_path, mo
             saved, MisalignmentModel, expected_config_hash="other", force=True
         )
     assert forced.metadata_["config_hash"] == "abc123"
+
+
+def test_fit_with_given_thetas_skips_the_search_and_reproduces_the_model(model, data) -> None:
+    Wtr, Dtr, Wte, _ = data
+    again = MisalignmentModel(**model.get_params()).fit(Wtr, Dtr, thetas=model.thetas_)
+    assert again.fit_warnings_ == []
+    np.testing.assert_array_equal(again.predict_offset(Wte), model.predict_offset(Wte))
+    np.testing.assert_array_equal(again.predict_sign_proba(Wte), model.predict_sign_proba(Wte))
+    with pytest.raises(ValueError, match="thetas must hold"):
+        MisalignmentModel().fit(Wtr, Dtr, thetas=(model.thetas_[0], []))
