@@ -15,8 +15,10 @@ File format (schema 1), an `.npz` readable with plain `np.load(path)` (no pickle
 - `wrench` (N, 6) float64: Fx, Fy, Fz [N], Mx, My, Mz [N·m] at the end of the probe;
 - `offset` (N, 2) float64: peg minus hole position x, y [m] (the label);
 - `converged`, `inserted` (N,) bool; `probe_seed` (N,) int64; `duration_s` (N,) float64;
-- `contact_start_s` (N,) float64: first contact since the probe began [s] (NaN: none), and
-  `contact_time_stop` (N,) bool: the probe was ended by the `contact_time` stop rule (both
+- `contact_start_s` (N,) float64: first contact since the probe began [s] (NaN: none),
+  `contact_time_stop` (N,) bool: the probe was ended by the `contact_time` stop rule, and
+  `variant` (N, K) float64: the task variant each probe ran under (drawn per probe by a
+  `variation` config), columns named by `meta["variant_names"]` with their units (all three
   optional: files written before they existed lack them);
 - optional `trace_wrench` (N, T, 6) float32, `trace_time_s` (N, T) float32 and `trace_length`
   (N,) int64: each probe's wrench at `trace_rate_hz` (28 Hz, or 280 Hz = every control tick,
@@ -50,7 +52,7 @@ CHUNK_SIZE = 25  # probes per atomically written chunk
 TRACE_RATE_HZ = 28.0  # Hz, sample rate of stored traces (every 10th control tick at 280 Hz)
 ARRAY_KEYS = ("wrench", "offset", "converged", "inserted", "probe_seed", "duration_s")
 TRACE_KEYS = ("trace_wrench", "trace_time_s", "trace_length")
-OPTIONAL_KEYS = ("contact_start_s", "contact_time_stop")
+OPTIONAL_KEYS = ("contact_start_s", "contact_time_stop", "variant")
 
 
 class DatasetError(ValueError):
@@ -143,11 +145,13 @@ def _run_chunk(args: tuple[int, NDArray[np.float64], NDArray[np.int64], bool, fl
         "converged": np.zeros(n, bool), "inserted": np.zeros(n, bool),
         "probe_seed": seeds.copy(), "duration_s": np.zeros(n),
         "contact_start_s": np.zeros(n), "contact_time_stop": np.zeros(n, bool),
+        "variant": np.zeros((n, len(env.variant_params()))),
     }
     trace_list = []
     stride = max(1, round(env.config.wrist.control_rate_hz / trace_rate_hz))
     for i in range(n):
         env.reset(seed=int(seeds[i]), options={"offset": offsets[i]})
+        out["variant"][i] = list(env.variant_params().values())
         try:
             result = env.prober.probe(env.np_random, record=traces)
         except Exception as exc:  # an unstable probe stops the collection, naming the offset
@@ -197,6 +201,13 @@ def _parts_dir(out: Path) -> Path:
 
 def _chunk_path(parts: Path, index: int) -> Path:
     return parts / f"chunk_{index:05d}.npz"
+
+
+def _variant_names(config: PegInHoleConfig) -> list[str]:
+    """Column names (with units) of the `variant` array: the env's `variant_params` keys."""
+    from peg_env.env import PegInHoleEnv
+
+    return list(PegInHoleEnv(build_config(config.to_dict(), mode="hover")).variant_params())
 
 
 def _package_version() -> str:
@@ -311,6 +322,7 @@ def _assemble(plan: CollectionPlan, parts: Path, out: Path, created: str) -> Non
         "seed": plan.seed,
         "n_probes": plan.n_probes,
         "trace_rate_hz": plan.trace_rate_hz if plan.traces else None,
+        "variant_names": _variant_names(plan.config),
         "config": plan.config.to_dict(),
         "config_hash": plan.config.config_hash(),
         "plan_fingerprint": plan.fingerprint(),
@@ -336,6 +348,7 @@ class Dataset:
     traces: dict[str, NDArray[Any]] | None = None
     contact_start_s: NDArray[np.float64] | None = None
     contact_time_stop: NDArray[np.bool_] | None = None
+    variant: NDArray[np.float64] | None = None
 
     def __len__(self) -> int:
         return int(self.offset.shape[0])

@@ -122,3 +122,16 @@ def test_traces_are_stored_downsampled(tmp_path: Path) -> None:
     assert wrench.dtype == np.float32 and wrench.shape[0] == 3
     i = int(np.argmax(length))
     assert abs(wrench[i, length[i] - 1, 2] - data.wrench[i, 2]) < 0.1  # ends at the result
+
+
+def test_dataset_stores_each_probes_drawn_variant(tmp_path) -> None:
+    from learners.collect import collect, load_dataset, uniform_plan
+    from peg_env.config import build_config
+
+    config = build_config("friction")  # friction drawn per episode, i.e. per probe here
+    data = load_dataset(collect(uniform_plan(config, 6, seed=1, chunk_size=3),
+                                tmp_path / "f.npz", workers=1))
+    names = data.meta["variant_names"]
+    friction = data.variant[:, names.index("friction")]
+    lo, hi = config.variation.friction_range
+    assert np.all((friction >= lo) & (friction <= hi)) and np.unique(friction).size == 6
