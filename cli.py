@@ -15,11 +15,12 @@ app = typer.Typer(help="Force-guided peg-in-hole insertion after Jha et al. (202
                   # wrapped message, and never a traceback
                   rich_markup_mode=None, pretty_exceptions_enable=False)
 
-ConfigOption = Annotated[Path | None, typer.Option(
-    "--config", "-c", help="YAML config overriding the built-in defaults, which are the paper's "
+ConfigOption = Annotated[str | None, typer.Option(
+    "--config", "-c", help="YAML config file, or the name of a packaged preset (tilted, "
+                           "grasp-offset, soft-wrist, tight-0.2, real-sensor, randomized, ...: "
+                           "configs/), overriding the built-in defaults, which are the paper's "
                            "parameters (`pih config` prints them; configs/paper.yaml is a "
-                           "commented dump of them).",
-    exists=True, dir_okay=False)]
+                           "commented dump of them).")]
 SetOption = Annotated[list[str] | None, typer.Option(
     "--set", help="Override one config key, KEY=VALUE (YAML value), e.g. --set gamma=0.4. "
                   "Repeatable.")]
@@ -243,8 +244,8 @@ def train(
 @app.command("evaluate")
 def evaluate_command(
     policy: Annotated[list[str], typer.Option(
-        help="Policy: lfd, gp-sign (the paper's LfD+SL), gp-regression (ours), spiral. "
-             "Repeatable.")],
+        help="Policy: lfd, analytic, gp-sign (the paper's LfD+SL), gp-regression (ours), "
+             "gp-transient, spiral. Repeatable.")],
     protocol: Annotated[str, typer.Option(
         help="known-location (error U[-R,R]^2 at the nominal hole) or moving-hole (hole in a "
              "12x10 cm region, biased camera estimate).")] = "known-location",
@@ -260,52 +261,63 @@ def evaluate_command(
     results: Annotated[Path, typer.Option(help="Folder for the JSON and Markdown tables.")]
     = Path("results"),
     protocols: Annotated[Path | None, typer.Option(
-        help="Protocol error models (YAML); default configs/protocols.yaml values.")] = None,
+        help="Protocol error models (YAML); default configs/protocols.yaml values.",
+        exists=True, dir_okay=False)] = None,
+    workers: Annotated[int | None, typer.Option(
+        min=1, help="Worker processes (default: all cores). The episodes do not depend on it.")]
+    = None,
+    minari: Annotated[str | None, typer.Option(
+        help="Also record every transition into this local Minari dataset, e.g. "
+             "pih/gp-regression-v0 (needs pih[minari]; one step-based policy; root "
+             "$MINARI_DATASETS_PATH or ~/.minari/datasets).")] = None,
     config: ConfigOption = None,
     set_: SetOption = None,
 ) -> None:
     """Run policies on a protocol; print a table and write JSON + Markdown into RESULTS."""
+    import yaml
     from tqdm import tqdm
 
-    from learners.evaluate import ProtocolConfig, evaluate, markdown_table, summarize
-    from learners.evaluate import write_results as write
-    from learners.gp import MisalignmentModel, ModelFileError
-    from learners.policies import make_policy
-    from peg_env.env import PegInHoleEnv
+    from learners.evaluate import (
+        EvaluationError,
+        ProtocolConfig,
+        evaluate_policies,
+        markdown_table,
+    )
 
     resolved = _config(config, set_)
-    protocol_config = ProtocolConfig.from_yaml(protocols) if protocols else ProtocolConfig()
-    n = episodes or (protocol_config.known_location_episodes if protocol == "known-location"
-                     else protocol_config.moving_hole_episodes)
-    loaded = None
-    if model is not None:
-        try:
-            loaded = MisalignmentModel.load(model, expected_config_hash=resolved.config_hash(),
-                                            force=force)
-        except ModelFileError as exc:
-            raise typer.BadParameter(str(exc)) from exc
-    summaries, records = [], []
-    for name in policy:
-        try:
-            chosen = make_policy(name, loaded)
-        except ValueError as exc:
-            raise typer.BadParameter(str(exc)) from exc
-        bar = tqdm(total=n, desc=f"{protocol}/{name}", unit="episode")
-        try:
-            got = evaluate(lambda: PegInHoleEnv(resolved), chosen, protocol, n, seed,
-                           protocol_config, progress=lambda d, t, b=bar: b.update(d - b.n))
-        except ValueError as exc:
-            raise typer.BadParameter(str(exc)) from exc
-        finally:
+    try:
+        protocol_config = ProtocolConfig.from_yaml(protocols) if protocols else ProtocolConfig()
+        n = episodes or protocol_config.default_episodes(protocol)
+    except (OSError, ValueError, TypeError, yaml.YAMLError) as exc:
+        raise typer.BadParameter(" ".join(str(exc).split())) from exc
+    bars: dict[str, Any] = {}
+
+    def progress(name: str, done: int, total: int) -> None:
+        if name not in bars:
+            bars[name] = tqdm(total=total, desc=f"{protocol}/{name}", unit="episode")
+        bars[name].update(done - bars[name].n)
+
+    try:
+        got = evaluate_policies(
+            resolved, policy, protocol, n, seed, protocols=protocol_config, model_path=model,
+            force=force, workers=workers, results=results,
+            stem=f"eval_{protocol}_{'+'.join(policy)}", minari_dataset=minari,
+            header=f"Command: pih evaluate {' '.join('--policy ' + p for p in policy)} "
+                   f"--protocol {protocol} --episodes {n} --seed {seed}\n\n",
+            progress=progress)
+    except EvaluationError as exc:
+        raise typer.BadParameter(str(exc)) from exc
+    except KeyboardInterrupt:
+        typer.echo("interrupted; nothing was written", err=True)
+        raise typer.Exit(130) from None
+    finally:
+        for bar in bars.values():
             bar.close()
-        records += got
-        summaries.append(summarize(got))
-    typer.echo(markdown_table(summaries))
-    stem = f"eval_{protocol}_{'+'.join(policy)}"
-    write(summaries, records, results / f"{stem}.json", results / f"{stem}.md",
-          header=f"Command: pih evaluate {' '.join('--policy ' + p for p in policy)} "
-                 f"--protocol {protocol} --episodes {n} --seed {seed}\n\n")
-    typer.echo(f"wrote {results / stem}.json and .md")
+    typer.echo(markdown_table(got.summaries))
+    typer.echo(f"wrote {got.json_path} and {got.md_path.name}")
+    if got.minari_path is not None:
+        typer.echo(f"wrote Minari dataset {minari} ({len(got.records)} episodes) to "
+                   f"{got.minari_path}")
 
 
 @app.command()
@@ -317,39 +329,52 @@ def reproduce(
         help="Folder to rewrite (default: results/, or results/quick/ with --quick).")] = None,
     work: Annotated[Path, typer.Option(help="Folder for datasets and models.")] = Path("runs"),
     seed: Annotated[int, typer.Option(help="Master seed of every stage.")] = 0,
-    workers: Annotated[int | None, typer.Option(help="Collection worker processes.")] = None,
+    workers: Annotated[int | None, typer.Option(
+        min=1, help="Worker processes for collection and evaluation (default: all cores); "
+                    "the results do not depend on it.")] = None,
     resume: Annotated[bool, typer.Option(
         help="Reuse finished datasets in WORK and resume interrupted collections.")] = False,
+    config: ConfigOption = None,
+    set_: SetOption = None,
 ) -> None:
     """Run the whole pipeline from scratch: demo, collect, train, sweep, RMSE study, both
     protocols for every policy, sensor-noise rerun; rewrite the results folder and its
     README (our numbers beside the paper's)."""
     from tqdm import tqdm
 
+    from learners.collect import DatasetError
     from learners.reproduce import ReproduceSizes
     from learners.reproduce import reproduce as run
 
+    resolved = _config(config, set_)
     sizes = ReproduceSizes.quick() if quick else ReproduceSizes()
     target = results or (Path("results/quick") if quick else Path("results"))
+    for folder in (target, work):
+        if folder.exists() and not folder.is_dir():
+            raise typer.BadParameter(f"{folder} is a file, not a folder")
     bars: dict[str, Any] = {}
 
     def progress(name: str, done: int, total: int) -> None:
-        bar = bars.setdefault(name, tqdm(total=total, desc=name[:40], leave=False))
-        bar.update(done - bar.n)
+        if name not in bars:
+            bars[name] = tqdm(total=total, desc=name[:40], leave=False)
+        bars[name].update(done - bars[name].n)
         if done >= total:
-            bar.close()
+            bars[name].close()
 
-    from learners.collect import DatasetError
-
+    command = " ".join(["pih reproduce", *(["--quick"] if quick else []),
+                        *([f"--config {config}"] if config else []),
+                        *(f"--set {pair}" for pair in set_ or []), f"--seed {seed}"])
     try:
-        command = f"pih reproduce{' --quick' if quick else ''} --seed {seed}"
         run(target, work / ("quick" if quick else "full"), sizes, seed=seed, workers=workers,
-            resume=resume, command=command, log=typer.echo, progress=progress)
+            resume=resume, command=command, log=typer.echo, progress=progress, config=resolved)
     except (FileExistsError, DatasetError) as exc:
         raise typer.BadParameter(str(exc)) from exc
     except KeyboardInterrupt:
         typer.echo("interrupted; rerun with --resume to reuse the finished datasets", err=True)
         raise typer.Exit(130) from None
+    finally:
+        for bar in bars.values():
+            bar.close()
 
 
 @app.command()
@@ -358,13 +383,30 @@ def bench(
     probes: Annotated[int, typer.Option(min=10, help="Probes for collect/train.")] = 1200,
     soak: Annotated[int, typer.Option(min=10, help="Probes in the memory/throughput soak.")]
     = 10000,
-    out: Annotated[Path, typer.Option(help="Report file.")] = Path("results/BENCHMARKS.md"),
+    eval_episodes: Annotated[int, typer.Option(
+        min=10, help="Known-location episodes of gp-regression in the parallel evaluation.")]
+    = 1000,
+    eval_workers: Annotated[int, typer.Option(
+        min=1, help="Worker processes of the parallel evaluation.")] = 2,
+    only: Annotated[str | None, typer.Option(
+        help="Comma-separated sections to run: raw, env, collect, evaluate, soak (default: "
+             "all).")] = None,
+    out: Annotated[Path, typer.Option(
+        help="Report file (relative to the current directory).", dir_okay=False)]
+    = Path("results/BENCHMARKS.md"),
 ) -> None:
-    """Benchmarks: probe throughput vs the raw mj_step limit, collect/train cost, a soak."""
-    from benchmarks.run import main
+    """Benchmarks: probe throughput vs the raw mj_step limit, collect/train cost, parallel
+    evaluation of 1,000 episodes, a soak (about 40 minutes in full on 2 cores)."""
+    from benchmarks.run import SECTIONS, main
 
+    chosen = [s.strip() for s in (only or ",".join(SECTIONS)).split(",") if s.strip()]
+    unknown = sorted(set(chosen) - set(SECTIONS))
+    if unknown or not chosen:
+        raise typer.BadParameter(f"--only: unknown sections {unknown}; choose from "
+                                 f"{', '.join(SECTIONS)}")
     main(["--repeats", str(repeats), "--probes", str(probes), "--soak", str(soak),
-          "--out", str(out)])
+          "--eval-episodes", str(eval_episodes), "--eval-workers", str(eval_workers),
+          "--only", ",".join(chosen), "--out", str(out)])
 
 
 if __name__ == "__main__":

@@ -1,15 +1,17 @@
-"""Probe throughput against MuJoCo's own limit, collection and training cost, a soak.
+"""Probe throughput against MuJoCo's own limit, collection, training and parallel evaluation
+cost, a soak.
 
 Each figure is measured side by side in one run (these machines are shared and noisy) and the
-medians of repeated runs are written to results/BENCHMARKS.md.
+medians of repeated runs are written to `results/BENCHMARKS.md` under the current directory (or
+`--out`). `--only` runs some sections (the others are left out of the report).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
-import resource
 import statistics
 import subprocess
 import sys
@@ -20,7 +22,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+from peg_env.atomic_io import write_text_atomic
+
+ROOT = Path(__file__).resolve().parents[1]  # where `cli` imports from, for the subprocesses
+SECTIONS = ("raw", "env", "collect", "evaluate", "soak")
+PIH = [sys.executable, "-c", "from cli import app; app()"]
 
 
 def _rss_mb() -> float:
@@ -83,19 +89,32 @@ def env_probe_rate(repeats: int, probes: int = 40) -> dict[str, float]:
             "steps_per_s": statistics.median(step_rates)}
 
 
+def _run(args: list[str]) -> str:
+    """Run a command, returning its output; on failure raise with the end of its errors."""
+    done = subprocess.run(args, cwd=ROOT, capture_output=True, text=True)
+    if done.returncode != 0:
+        tail = "\n".join(done.stderr.strip().splitlines()[-5:])
+        command = (["pih", *args[args.index(PIH[-1]) + 1:]] if PIH[-1] in args else args)
+        raise RuntimeError(f"{' '.join(command)} failed (exit {done.returncode}):\n{tail}")
+    return done.stdout
+
+
+# Runs a command in a fresh process and prints the peak RSS (kB) of its largest process: a
+# process's RUSAGE_CHILDREN covers its waited-for descendants (pool workers included) only.
+_PEAK_RSS = ("import resource, subprocess, sys; "
+             "rc = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL).returncode; "
+             "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss); sys.exit(rc)")
+
+
 def _timed_subprocess(args: list[str]) -> tuple[float, float]:
     """Wall time (s) and peak RSS (MB) of the largest process of a command."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     start = time.perf_counter()
-    subprocess.run(args, cwd=ROOT, check=True, stdout=subprocess.DEVNULL,
-                   stderr=subprocess.DEVNULL)
-    wall = time.perf_counter() - start
-    peak = max(before, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss) / 1024
-    return wall, peak
+    out = _run([sys.executable, "-c", _PEAK_RSS, *args])
+    return time.perf_counter() - start, int(out.split()[-1]) / 1024
 
 
 def collect_and_train(probes: int, repeats: int, tmp: Path) -> dict[str, dict[str, float]]:
-    pih = [sys.executable, "-c", "from cli import app; app()"]
+    pih = PIH
     out: dict[str, dict[str, float]] = {}
     for workers in (1, 2):
         walls, peaks = [], []
@@ -119,6 +138,30 @@ def collect_and_train(probes: int, repeats: int, tmp: Path) -> dict[str, dict[st
     return out
 
 
+def evaluation(episodes: int, workers: int, probes: int, tmp: Path) -> dict[str, float]:
+    """`pih evaluate --workers N` of gp-regression on known-location episodes (the DMP
+    approach at every reset), on the model `collect_and_train` left in `tmp`, or on one
+    collected (2 workers) and trained here from `probes` probes, untimed."""
+    model = tmp / "model_0.npz"
+    if not model.exists():
+        data = tmp / "probes_eval.npz"
+        _run(PIH + ["collect", "--out", str(data), "--n", str(probes), "--workers", "2",
+                    "--overwrite"])
+        _run(PIH + ["train", "--data", str(data), "--out", str(model)])
+    wall, peak = _timed_subprocess(PIH + [
+        "evaluate", "--policy", "gp-regression", "--protocol", "known-location",
+        "--episodes", str(episodes), "--workers", str(workers), "--model", str(model),
+        "--results", str(tmp / "eval")])
+    report = json.loads((tmp / "eval" / "eval_known-location_gp-regression.json")
+                        .read_text(encoding="utf-8"))
+    summary = report["summaries"][0]
+    return {"episodes": episodes, "workers": workers, "wall_s": wall,
+            "episodes_per_s": episodes / wall, "peak_rss_mb": peak,
+            "successes": summary["successes"],
+            "probes_mean": summary["probes_per_success"]["mean"] or float("nan"),
+            "probes": sum(e["probes"] for e in report["episodes"]), "model_probes": probes}
+
+
 def soak(probes: int, report_every: int) -> list[dict[str, float]]:
     """Many probes on one env: throughput and memory per block of probes."""
     from peg_env.env import PegInHoleEnv
@@ -138,74 +181,136 @@ def soak(probes: int, report_every: int) -> list[dict[str, float]]:
     return rows
 
 
-def write_report(path: Path, raw: dict, env: dict, costs: dict, soak_rows: list,
+def _command(args: argparse.Namespace) -> str:
+    only = f" --only {','.join(args.only)}" if list(args.only) != list(SECTIONS) else ""
+    return (f"python -m benchmarks --repeats {args.repeats} --probes {args.probes} "
+            f"--soak {args.soak} --eval-episodes {args.eval_episodes}{only}")
+
+
+def write_report(path: Path, raw: dict | None, env: dict | None, costs: dict | None,
+                 evaluated: dict | None, soak_rows: list | None,
                  args: argparse.Namespace) -> None:
-    ratio = env["steps_per_s"] / raw["limit_steps_per_s"]
     lines = [
         "# Benchmarks",
         "",
-        f"Command: `python -m benchmarks --repeats {args.repeats} --probes {args.probes} "
-        f"--soak {args.soak}`",
+        f"Command: `{_command(args)}`",
         f"Machine: {platform.platform()}, {os.cpu_count()} cores, Python "
         f"{platform.python_version()}, MuJoCo {mujoco.__version__}, numpy {np.__version__}.",
         f"Medians of {args.repeats} runs; all figures from one run, side by side.",
-        "",
-        "## Probe throughput against MuJoCo's own limit",
-        "",
-        "| quantity | value |",
-        "|---|---|",
-        f"| raw `mj_step` rate in contact ({raw['contacts']} contacts, nstep in C) | "
-        f"{raw['steps_per_s']:.0f} steps/s |",
-        f"| raw `mj_step` rate in free space | {raw['free_steps_per_s']:.0f} steps/s |",
-        f"| physics steps of one converged probe (share in contact) | "
-        f"{raw['steps_per_probe']:.0f} ({raw['contact_share']:.0%}) |",
-        f"| limit for that mix of steps | {raw['limit_steps_per_s']:.0f} steps/s |",
-        f"| ideal probes/s (limit) | {raw['ideal_probes_per_s']:.2f} |",
-        f"| env.reset + env.step probes/s | {env['probes_per_s']:.2f} |",
-        f"| env physics steps/s | {env['steps_per_s']:.0f} |",
-        f"| ratio env / raw limit | {ratio:.0%} (target ≥ 60 %) |",
-        "",
-        f"## Collection and training ({args.probes} probes)",
-        "",
-        "| job | wall time s | probes/s | peak RSS MB (largest process) |",
-        "|---|---|---|---|",
     ]
-    for key in ("collect_w1", "collect_w2"):
-        c = costs[key]
-        lines.append(f"| `pih collect --workers {key[-1]}` | {c['wall_s']:.1f} | "
-                     f"{c['probes_per_s']:.1f} | {c['peak_rss_mb']:.0f} |")
-    t = costs["train"]
-    lines += [f"| `pih train` (4 GP models) | {t['wall_s']:.1f} | – | {t['peak_rss_mb']:.0f} |",
-              "", f"## Soak ({args.soak} probes on one env)", "",
-              "| probes done | probes/s in block | RSS MB |", "|---|---|---|"]
-    lines += [f"| {r['probes']} | {r['probes_per_s']:.2f} | {r['rss_mb']:.1f} |"
-              for r in soak_rows]
-    if soak_rows:
-        rates = [r["probes_per_s"] for r in soak_rows]
-        growth = soak_rows[-1]["rss_mb"] - soak_rows[0]["rss_mb"]
-        lines += ["", f"Throughput spread over the soak: {min(rates):.2f}–{max(rates):.2f} "
-                      f"probes/s; RSS change first to last block: {growth:+.1f} MB."]
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    if raw is not None or env is not None:
+        lines += ["", "## Probe throughput against MuJoCo's own limit", "",
+                  "| quantity | value |", "|---|---|"]
+    if raw is not None:
+        lines += [
+            f"| raw `mj_step` rate in contact ({raw['contacts']} contacts, nstep in C) | "
+            f"{raw['steps_per_s']:.0f} steps/s |",
+            f"| raw `mj_step` rate in free space | {raw['free_steps_per_s']:.0f} steps/s |",
+            f"| physics steps of one converged probe (share in contact) | "
+            f"{raw['steps_per_probe']:.0f} ({raw['contact_share']:.0%}) |",
+            f"| limit for that mix of steps | {raw['limit_steps_per_s']:.0f} steps/s |",
+            f"| ideal probes/s (limit) | {raw['ideal_probes_per_s']:.2f} |",
+        ]
+    if env is not None:
+        lines += [f"| env.reset + env.step probes/s | {env['probes_per_s']:.2f} |",
+                  f"| env physics steps/s | {env['steps_per_s']:.0f} |"]
+    if raw is not None and env is not None:
+        lines.append(f"| ratio env / raw limit | "
+                     f"{env['steps_per_s'] / raw['limit_steps_per_s']:.0%} (target ≥ 60 %) |")
+    if costs is not None:
+        lines += ["", f"## Collection and training ({args.probes} probes)", "",
+                  "| job | wall time s | probes/s | peak RSS MB (largest process) |",
+                  "|---|---|---|---|"]
+        for key in ("collect_w1", "collect_w2"):
+            c = costs[key]
+            lines.append(f"| `pih collect --workers {key[-1]}` | {c['wall_s']:.1f} | "
+                         f"{c['probes_per_s']:.1f} | {c['peak_rss_mb']:.0f} |")
+        t = costs["train"]
+        lines.append(f"| `pih train` (4 GP models) | {t['wall_s']:.1f} | – | "
+                     f"{t['peak_rss_mb']:.0f} |")
+    if evaluated is not None:
+        e = evaluated
+        verdict = "within" if e["wall_s"] < 240 else "over"
+        lines += [
+            "", f"## Parallel evaluation ({e['episodes']} known-location episodes)", "",
+            f"`pih evaluate --policy gp-regression --protocol known-location --episodes "
+            f"{e['episodes']} --workers {e['workers']}` (one run; DMP approach at every reset; "
+            f"model trained on {e['model_probes']} probes):", "",
+            "| quantity | value |", "|---|---|",
+            f"| wall time | {e['wall_s']:.1f} s ({verdict} the 240 s target) |",
+            f"| episodes/s | {e['episodes_per_s']:.2f} |",
+            f"| probes/s (all {e['probes']} probes) | {e['probes'] / e['wall_s']:.1f} |",
+            f"| success | {e['successes']}/{e['episodes']}, "
+            f"{e['probes_mean']:.2f} probes per success |",
+            f"| peak RSS MB (largest process) | {e['peak_rss_mb']:.0f} |",
+        ]
+    if soak_rows is not None:
+        lines += ["", f"## Soak ({args.soak} probes on one env)", "",
+                  "| probes done | probes/s in block | RSS MB |", "|---|---|---|"]
+        lines += [f"| {r['probes']} | {r['probes_per_s']:.2f} | {r['rss_mb']:.1f} |"
+                  for r in soak_rows]
+        if soak_rows:
+            rates = [r["probes_per_s"] for r in soak_rows]
+            growth = soak_rows[-1]["rss_mb"] - soak_rows[0]["rss_mb"]
+            lines += ["", f"Throughput spread over the soak: {min(rates):.2f}–{max(rates):.2f} "
+                          f"probes/s; RSS change first to last block: {growth:+.1f} MB."]
+    write_text_atomic(path, "\n".join(lines) + "\n")
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
+def _sections(text: str) -> list[str]:
+    chosen = [s.strip() for s in text.split(",") if s.strip()]
+    unknown = sorted(set(chosen) - set(SECTIONS))
+    if unknown or not chosen:
+        raise argparse.ArgumentTypeError(f"unknown sections {unknown}; choose from "
+                                         f"{','.join(SECTIONS)}")
+    return [s for s in SECTIONS if s in chosen]
+
+
+def main(argv: list[str] | None = None) -> Path:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__)
     parser.add_argument("--repeats", type=int, default=3, help="runs per figure (median)")
     parser.add_argument("--probes", type=int, default=1200, help="probes for collect/train")
     parser.add_argument("--soak", type=int, default=10000, help="probes in the soak")
-    parser.add_argument("--out", type=Path, default=ROOT / "results" / "BENCHMARKS.md")
+    parser.add_argument("--eval-episodes", type=int, default=1000,
+                        help="known-location episodes of the parallel evaluation")
+    parser.add_argument("--eval-workers", type=int, default=2,
+                        help="worker processes of the parallel evaluation")
+    parser.add_argument("--only", type=_sections, default=list(SECTIONS),
+                        help=f"comma-separated sections to run, of {','.join(SECTIONS)}")
+    parser.add_argument("--out", type=Path, default=Path("results") / "BENCHMARKS.md",
+                        help="report file (default: results/BENCHMARKS.md here)")
     args = parser.parse_args(argv)
-    print("raw step rate ...", flush=True)
-    raw = raw_step_rate(max(5, args.repeats))
-    print(raw, flush=True)
-    print("env probe rate ...", flush=True)
-    env = env_probe_rate(max(5, args.repeats))
-    print(env, flush=True)
+    for name in ("repeats", "eval_workers"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name.replace('_', '-')} must be >= 1")
+    for name in ("probes", "soak", "eval_episodes"):
+        if getattr(args, name) < 10:
+            parser.error(f"--{name.replace('_', '-')} must be >= 10")
+    if args.out.exists() and args.out.is_dir():
+        parser.error(f"--out {args.out} is a folder; give a file path")
+    raw = env = costs = evaluated = rows = None
+    if "raw" in args.only:
+        print("raw step rate ...", flush=True)
+        raw = raw_step_rate(max(5, args.repeats))
+        print(raw, flush=True)
+    if "env" in args.only:
+        print("env probe rate ...", flush=True)
+        env = env_probe_rate(max(5, args.repeats))
+        print(env, flush=True)
     with tempfile.TemporaryDirectory() as tmp:
-        print("collect and train ...", flush=True)
-        costs = collect_and_train(args.probes, args.repeats, Path(tmp))
-    print(costs, flush=True)
-    print("soak ...", flush=True)
-    rows = soak(args.soak, max(1, args.soak // 10))
-    write_report(args.out, raw, env, costs, rows, args)
+        if "collect" in args.only:
+            print("collect and train ...", flush=True)
+            costs = collect_and_train(args.probes, args.repeats, Path(tmp))
+            print(costs, flush=True)
+        if "evaluate" in args.only:
+            print(f"evaluate {args.eval_episodes} episodes, {args.eval_workers} workers ...",
+                  flush=True)
+            evaluated = evaluation(args.eval_episodes, args.eval_workers, args.probes,
+                                   Path(tmp))
+            print(evaluated, flush=True)
+    if "soak" in args.only:
+        print("soak ...", flush=True)
+        rows = soak(args.soak, max(1, args.soak // 10))
+    write_report(args.out, raw, env, costs, evaluated, rows, args)
     print(f"wrote {args.out}")
+    return args.out

@@ -10,25 +10,42 @@ Protocols (paper, "Performance of the ML-based Controller", Table II):
 
 Reported per policy: success with a Wilson 95 % interval, probes per success, simulated time to
 insertion (from the end of the approach), peak contact force, and failures by reason.
+
+`evaluate_policies` is the one evaluate-summarise-write loop (`pih evaluate`, `pih reproduce`).
+Every episode is a `reset(seed, options)` from a plan drawn up front, so with `workers=N` the plan
+is sharded over N spawned processes, each with its own env and policy, and the records are the
+same for any N. With `minari_dataset` the transitions are also written as a Minari dataset.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import multiprocessing as mp
+import os
+import warnings
 from collections import Counter
-from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import yaml
 
 from peg_env.atomic_io import write_text_atomic
+from peg_env.config import PegInHoleConfig, build_config
 from peg_env.env import PegInHoleEnv
 
 PROTOCOLS = ("known-location", "moving-hole")
+ENV_ID = "PegInHole-v0"  # as registered by `import peg_env`
+MAX_SHARD = 25  # episodes per task sent to a worker (progress granularity, load balance)
+
+
+class EvaluationError(ValueError):
+    """Input an evaluation cannot run with (policy, protocol, model, results folder, Minari
+    dataset id); raised before any episode runs."""
 
 
 @dataclass(frozen=True)
@@ -46,12 +63,26 @@ class ProtocolConfig:
     def from_yaml(cls, path: str | Path) -> ProtocolConfig:
         with open(path, encoding="utf-8") as fh:
             data = yaml.safe_load(fh) or {}
+        if not isinstance(data, dict):
+            raise ValueError(f"{path}: expected a mapping of protocol keys, got "
+                             f"{type(data).__name__}")
         unknown = set(data) - {f for f in cls.__dataclass_fields__}
         if unknown:
             raise ValueError(f"{path}: unknown protocol keys {sorted(unknown)}")
         if "camera_bias_m" in data:
             data["camera_bias_m"] = tuple(float(v) for v in data["camera_bias_m"])
         return cls(**data)
+
+    def default_episodes(self, protocol: str) -> int:
+        """The protocol's episode count (the paper's 80 or 50 unless edited)."""
+        _check_protocol(protocol)
+        return (self.known_location_episodes if protocol == "known-location"
+                else self.moving_hole_episodes)
+
+
+def _check_protocol(protocol: str) -> None:
+    if protocol not in PROTOCOLS:
+        raise EvaluationError(f"unknown protocol {protocol!r}; expected one of {PROTOCOLS}")
 
 
 @dataclass
@@ -88,8 +119,7 @@ def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[f
 def protocol_episodes(protocol: str, n: int, seed: int,
                       config: ProtocolConfig) -> list[tuple[int, dict[str, Any]]]:
     """(reset seed, reset options) per episode; the same list for every policy."""
-    if protocol not in PROTOCOLS:
-        raise ValueError(f"unknown protocol {protocol!r}; expected one of {PROTOCOLS}")
+    _check_protocol(protocol)
     rng = np.random.default_rng(seed)
     seeds = rng.integers(0, 2**31 - 1, size=n)
     episodes = []
@@ -130,16 +160,350 @@ def run_episode(env: PegInHoleEnv, policy: Any, protocol: str, episode: int, see
 def evaluate(make_env: Callable[[], PegInHoleEnv], policy: Any, protocol: str, episodes: int,
              seed: int, config: ProtocolConfig | None = None,
              progress: Callable[[int, int], None] | None = None) -> list[EpisodeRecord]:
-    config = config or ProtocolConfig()
+    """One policy object on one env in this process (`evaluate_policies` is the parallel,
+    summarising, file-writing loop over policies by name)."""
+    plan = protocol_episodes(protocol, episodes, seed, config or ProtocolConfig())
     env = make_env()
     records = []
-    plan = protocol_episodes(protocol, episodes, seed, config)
     for i, (episode_seed, options) in enumerate(plan):
         records.append(run_episode(env, policy, protocol, i, episode_seed, options))
         if progress:
             progress(i + 1, episodes)
     env.close()
     return records
+
+
+# -- recording transitions (Minari) -------------------------------------------------------
+
+_OPTIONAL_STRINGS = ("failure", "unstable_reason")  # None or absent: ""
+
+
+def fixed_info(info: Mapping[str, Any]) -> dict[str, Any]:
+    """The env's `info` with the same keys, types and shapes at every step, as a Minari dataset
+    needs: `failure` (None or a reason) and `unstable_reason` (only after an instability) are
+    always there as strings, "" when there is none; None elsewhere also becomes ""; numbers
+    become numpy scalars (bool, int64, float64), sequences float64 arrays, dicts recursively."""
+    out = {key: _fixed_value(value) for key, value in info.items()}
+    out.update({key: "" if info.get(key) is None else str(info[key])
+                for key in _OPTIONAL_STRINGS})
+    return out
+
+
+def _fixed_value(value: Any) -> Any:
+    if value is None or isinstance(value, str):
+        return value or ""
+    if isinstance(value, Mapping):
+        return {key: _fixed_value(v) for key, v in value.items()}
+    if isinstance(value, bool | np.bool_):
+        return np.bool_(value)
+    if isinstance(value, int | np.integer):
+        return np.int64(value)
+    if isinstance(value, float | np.floating):
+        return np.float64(value)
+    array = np.asarray(value)
+    return array.astype(np.float64) if array.dtype.kind == "f" else array
+
+
+def _stack_infos(infos: list[dict[str, Any]], prefix: str = "") -> dict[str, Any]:
+    """Per key, every step's value stacked (strings: a list), refusing a key, type or shape
+    that changes within the episode (Minari could not store it)."""
+    out: dict[str, Any] = {}
+    for key in infos[0]:
+        if any(info.keys() != infos[0].keys() for info in infos):
+            changed = sorted(set().union(*infos) - set(infos[0]))
+            raise ValueError(f"info keys {changed} appear within an episode; a recorded "
+                             "episode needs the same info keys at every step")
+        values = [info[key] for info in infos]
+        first = values[0]
+        if any(type(v) is not type(first) or np.shape(v) != np.shape(first) for v in values):
+            raise ValueError(f"info[{prefix}{key!r}] changes type or shape within an episode")
+        if isinstance(first, dict):
+            out[key] = _stack_infos(values, f"{prefix}{key!r}, ")
+        else:
+            out[key] = values if isinstance(first, str) else np.stack(values)
+    return out
+
+
+class EpisodeRecorder(gym.Wrapper):
+    """Records every episode's transitions: observations and `fixed_info` infos from the reset
+    on (steps + 1 rows), actions (as the action space's dtype), rewards, terminations and
+    truncations (steps rows). `take_episode()` hands over the last episode as arrays, the
+    layout of a Minari episode buffer."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self._episode: dict[str, Any] | None = None
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._episode = {"seed": seed, "options": options, "observations": [np.array(obs)],
+                         "actions": [], "rewards": [], "terminations": [], "truncations": [],
+                         "infos": [fixed_info(info)]}
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if self._episode is None:
+            raise RuntimeError("EpisodeRecorder.step() before reset()")
+        episode = self._episode
+        episode["observations"].append(np.array(obs))
+        episode["actions"].append(np.asarray(action, dtype=self.action_space.dtype))
+        episode["rewards"].append(float(reward))
+        episode["terminations"].append(bool(terminated))
+        episode["truncations"].append(bool(truncated))
+        episode["infos"].append(fixed_info(info))
+        return obs, reward, terminated, truncated, info
+
+    def take_episode(self) -> dict[str, Any]:
+        """The last episode as arrays (infos: one array or list of strings per key)."""
+        episode, self._episode = self._episode, None
+        if episode is None or not episode["actions"]:
+            raise RuntimeError("no recorded episode with at least one step")
+        episode["infos"] = _stack_infos(episode["infos"])
+        for key in ("observations", "actions", "rewards", "terminations", "truncations"):
+            episode[key] = np.stack(episode[key]) if key in ("observations", "actions") \
+                else np.asarray(episode[key])
+        return episode
+
+
+def write_minari_dataset(dataset_id: str, episodes: Sequence[dict[str, Any]],
+                         config: PegInHoleConfig, policy: str, description: str = "") -> Path:
+    """Write recorded episodes (`EpisodeRecorder.take_episode`) as a local Minari dataset whose
+    `recover_environment()` is `PegInHole-v0` with this config. The root is
+    `$MINARI_DATASETS_PATH` or `~/.minari/datasets`; returns the dataset's folder."""
+    import minari
+    from minari.data_collector import EpisodeBuffer
+    from minari.storage import get_dataset_path
+
+    spec = replace(gym.spec(ENV_ID), kwargs={"config": config.to_dict()})
+    spaces = PegInHoleEnv(config)
+    buffers = [EpisodeBuffer(id=k, seed=e["seed"], options=e["options"] or None,
+                             observations=e["observations"], actions=e["actions"],
+                             rewards=e["rewards"], terminations=e["terminations"],
+                             truncations=e["truncations"], infos=e["infos"])
+               for k, e in enumerate(episodes)]
+    version = _package_version()
+    with warnings.catch_warnings():  # a local dataset has no author, e-mail or code permalink
+        warnings.filterwarnings("ignore", message=r"`(author|author_email|code_permalink)` is")
+        minari.create_dataset_from_buffers(
+            dataset_id, buffers, env=spec, eval_env=spec, algorithm_name=policy,
+            observation_space=spaces.observation_space, action_space=spaces.action_space,
+            description=description or f"pih evaluate: policy {policy}",
+            requirements=[f"pih=={version}"] if version != "unknown" else None)
+    spaces.close()
+    return Path(get_dataset_path(dataset_id))
+
+
+def _check_minari_target(dataset_id: str, policies: Mapping[str, Any]) -> None:
+    try:
+        import minari  # noqa: F401
+        from minari.dataset.minari_dataset import parse_dataset_id
+        from minari.storage import get_dataset_path
+    except ImportError as exc:
+        raise EvaluationError("recording a Minari dataset needs the minari package: "
+                              "pip install 'pih[minari]'") from exc
+    if len(policies) != 1:
+        raise EvaluationError(f"a Minari dataset records one policy; got {len(policies)} "
+                              f"({', '.join(policies)})")
+    name, policy = next(iter(policies.items()))
+    if hasattr(policy, "run_episode"):
+        raise EvaluationError(f"policy {name!r} runs its own episode loop, not env.step "
+                              "transitions; a Minari dataset can record step-based policies "
+                              "only (reset/act)")
+    try:
+        parse_dataset_id(dataset_id)
+    except (ValueError, TypeError) as exc:
+        raise EvaluationError(f"Minari dataset id {dataset_id!r} must look like "
+                              "[namespace/]name-vN, e.g. pih/gp-regression-v0") from exc
+    if get_dataset_path(dataset_id).exists():
+        raise EvaluationError(f"Minari dataset {dataset_id!r} already exists at "
+                              f"{get_dataset_path(dataset_id)}; choose another name or version, "
+                              f"or delete it (minari delete {dataset_id})")
+
+
+def _package_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("pih")
+    except Exception:  # a source tree that is not installed
+        return "unknown"
+
+
+# -- running episodes, here or in worker processes -----------------------------------------
+
+Plan = list[tuple[int, int, dict[str, Any]]]  # (episode index, reset seed, reset options)
+
+
+def _run_one(env: Any, policy: Any, protocol: str, index: int, seed: int,
+             options: dict[str, Any]) -> tuple[EpisodeRecord, dict[str, Any] | None]:
+    record = run_episode(env, policy, protocol, index, seed, options)
+    return record, env.take_episode() if isinstance(env, EpisodeRecorder) else None
+
+
+def _load_model(path: str | Path | None, config: PegInHoleConfig | None = None,
+                force: bool = False) -> Any:
+    """The model at `path` (None: no model); with `config`, refuse one trained for another."""
+    if path is None:
+        return None
+    from .gp import MisalignmentModel, ModelFileError
+
+    try:
+        return MisalignmentModel.load(
+            path, expected_config_hash=config.config_hash() if config else None, force=force)
+    except ModelFileError as exc:
+        raise EvaluationError(str(exc)) from exc
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _worker_init(config_dict: dict[str, Any], model_path: str | None, record: bool) -> None:
+    config = build_config(config_dict)
+    env = PegInHoleEnv(config)
+    _WORKER.update(env=EpisodeRecorder(env) if record else env, policies={}, config=config,
+                   model=_load_model(model_path))  # the parent has checked its config hash
+
+
+def _worker_run(job: tuple[str, str, Plan]) -> list[tuple[EpisodeRecord, dict[str, Any] | None]]:
+    from .policies import make_policy
+
+    name, protocol, shard = job
+    policies = _WORKER["policies"]
+    if name not in policies:
+        policies[name] = make_policy(name, _WORKER["model"], config=_WORKER["config"])
+    return [_run_one(_WORKER["env"], policies[name], protocol, *episode) for episode in shard]
+
+
+class _Runner:
+    """Runs a policy's plan here (one worker) or over a pool of spawned workers, each with its
+    own env, model and policies; the pool lives for all the policies of one evaluation."""
+
+    def __init__(self, config: PegInHoleConfig, model_path: Path | None, model: Any,
+                 record: bool, workers: int) -> None:
+        self.config, self.model_path, self.model = config, model_path, model
+        self.record, self.workers = record, workers
+        self._env: Any = None
+        self._pool: Any = None
+
+    def __enter__(self) -> _Runner:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._pool is not None:
+            if exc[0] is None:
+                self._pool.close()
+            else:
+                self._pool.terminate()
+            self._pool.join()
+        if self._env is not None:
+            self._env.close()
+
+    def run(self, name: str, protocol: str, plan: Plan, policy: Any,
+            progress: Callable[[int, int], None]) -> list[tuple[EpisodeRecord, Any]]:
+        if self.workers <= 1:
+            if self._env is None:
+                env = PegInHoleEnv(self.config)
+                self._env = EpisodeRecorder(env) if self.record else env
+            out = []
+            for k, episode in enumerate(plan):
+                out.append(_run_one(self._env, policy, protocol, *episode))
+                progress(k + 1, len(plan))
+            return out
+        if self._pool is None:
+            self._pool = mp.get_context("spawn").Pool(  # no MuJoCo state inherited via fork
+                self.workers, initializer=_worker_init,
+                initargs=(self.config.to_dict(),
+                          None if self.model_path is None else str(self.model_path),
+                          self.record))
+        size = max(1, min(MAX_SHARD, math.ceil(len(plan) / (4 * self.workers))))
+        jobs = [(name, protocol, plan[i:i + size]) for i in range(0, len(plan), size)]
+        out = []
+        for got in self._pool.imap_unordered(_worker_run, jobs):
+            out += got
+            progress(len(out), len(plan))
+        return sorted(out, key=lambda pair: pair[0].episode)
+
+
+@dataclass
+class Evaluation:
+    """What `evaluate_policies` produced: one summary per policy, every episode (policies in
+    the order given, episodes by index) and the files written."""
+
+    summaries: list[dict[str, Any]]
+    records: list[EpisodeRecord]
+    json_path: Path
+    md_path: Path
+    minari_path: Path | None = None
+
+
+def evaluate_policies(config: PegInHoleConfig, policies: Sequence[str],
+                      protocol: str = "known-location",
+                      episodes: int | Mapping[str, int] | None = None, seed: int = 0, *,
+                      protocols: ProtocolConfig | None = None, model_path: Path | None = None,
+                      force: bool = False, workers: int | None = 1,
+                      results: Path = Path("results"), stem: str | None = None,
+                      header: str = "", minari_dataset: str | None = None,
+                      progress: Callable[[str, int, int], None] | None = None) -> Evaluation:
+    """For each policy (by name): run the protocol's episodes, the same plan for every policy,
+    and summarise; then write `results/<stem>.json` (summaries and every episode) and `.md`.
+
+    `episodes`: a count for all policies, one per policy name, or None for the protocol's.
+    `model_path`: a `pih train` model for the GP policies, refused if trained for another
+    config unless `force`. `workers`: processes (None: all cores); the records do not depend
+    on it. `minari_dataset`: also write every transition of the (single, step-based) policy as
+    that local Minari dataset. `progress(policy, done, total)` is called with done = 0 when a
+    policy starts and after each episode. Input errors raise `EvaluationError` up front.
+    """
+    from .policies import make_policy
+
+    protocols = protocols or ProtocolConfig()
+    _check_protocol(protocol)
+    if not policies:
+        raise EvaluationError("no policy to evaluate")
+    if episodes is None:
+        episodes = protocols.default_episodes(protocol)
+    counts = {name: int(episodes[name] if isinstance(episodes, Mapping) else episodes)
+              for name in policies}
+    if any(n < 1 for n in counts.values()):
+        raise EvaluationError(f"episodes must be >= 1, got {counts}")
+    if workers is not None and workers < 1:
+        raise EvaluationError(f"workers must be >= 1, got {workers}")
+    results = Path(results)
+    if results.exists() and not results.is_dir():
+        raise EvaluationError(f"results folder {results} is a file")
+    model = _load_model(model_path, config, force)
+    try:
+        built = {name: make_policy(name, model, config=config) for name in policies}
+    except ValueError as exc:
+        raise EvaluationError(str(exc)) from exc
+    if minari_dataset is not None:
+        _check_minari_target(minari_dataset, built)
+    n_workers = min(workers or os.cpu_count() or 1, max(counts.values()))
+
+    summaries, records, recorded = [], [], []
+    with _Runner(config, model_path, model, minari_dataset is not None, n_workers) as runner:
+        for name in policies:
+            plan = [(i, s, o) for i, (s, o) in
+                    enumerate(protocol_episodes(protocol, counts[name], seed, protocols))]
+            if progress:
+                progress(name, 0, len(plan))
+            got = runner.run(name, protocol, plan, built[name],
+                             lambda d, t, n=name: progress(n, d, t) if progress else None)
+            records += [record for record, _ in got]
+            recorded += [episode for _, episode in got if episode is not None]
+            summaries.append(summarize([record for record, _ in got]))
+    stem = stem or f"eval_{protocol}"
+    json_path, md_path = results / f"{stem}.json", results / f"{stem}.md"
+    write_results(summaries, records, json_path, md_path, header=header)
+    minari_path = None
+    if minari_dataset is not None:
+        minari_path = write_minari_dataset(
+            minari_dataset, recorded, config, policies[0],
+            description=f"pih evaluate: policy {policies[0]}, protocol {protocol}, "
+                        f"{counts[policies[0]]} episodes, seed {seed}")
+    return Evaluation(summaries, records, json_path, md_path, minari_path)
 
 
 def summarize(records: list[EpisodeRecord]) -> dict[str, Any]:

@@ -25,10 +25,9 @@ from peg_env.demonstration import load_demonstration
 
 from . import figures
 from .analysis import dmp_figure, gac_figure, rmse_vs_misalignment, wrench_sweep
-from .collect import collect, discard_partial, load_dataset, uniform_plan
-from .evaluate import ProtocolConfig, evaluate, markdown_table, summarize, write_results
+from .collect import DatasetError, collect, discard_partial, load_dataset, uniform_plan
+from .evaluate import ProtocolConfig, evaluate_policies, markdown_table
 from .gp import MisalignmentModel
-from .policies import make_policy
 from .train import save_trained, train_model
 
 PAPER = {"gpc_accuracy": {"x": 0.97, "y": 1.0},
@@ -61,18 +60,34 @@ class ReproduceSizes:
 def reproduce(results: Path, work: Path, sizes: ReproduceSizes, seed: int = 0,
               workers: int | None = None, resume: bool = False, command: str = "pih reproduce",
               log: Callable[[str], None] = print,
-              progress: Callable[[str, int, int], None] | None = None) -> dict[str, Any]:
-    """Run every stage; returns the collected numbers (also written to results/)."""
+              progress: Callable[[str, int, int], None] | None = None,
+              config: PegInHoleConfig | None = None) -> dict[str, Any]:
+    """Run every stage under `config` (default: the paper's) with `workers` processes for
+    collection and evaluation (None: all cores); returns the collected numbers (also written
+    to results/)."""
     results.mkdir(parents=True, exist_ok=True)
     work.mkdir(parents=True, exist_ok=True)
-    config = build_config()
+    config = config or build_config()
     numbers: dict[str, Any] = {"seed": seed, "sizes": sizes.__dict__, "command": command,
-                               "config_hash": config.config_hash()}
+                               "config_hash": config.config_hash(), "config": config.to_dict()}
     started = time.perf_counter()
 
     def stage(name: str) -> Callable[[int, int], None] | None:
         log(f"[{time.perf_counter() - started:6.0f} s] {name}")
         return (lambda done, total: progress(name, done, total)) if progress else None
+
+    def evaluation_stages(label: str) -> Callable[[str, int, int], None]:
+        """A stage per policy of an evaluation, its bar in episodes."""
+        bars: dict[str, Callable[[int, int], None] | None] = {}
+
+        def report(policy: str, done: int, total: int) -> None:
+            if done == 0:
+                bars[policy] = stage(label.format(policy=policy, episodes=total))
+                return
+            bar = bars.get(policy)
+            if bar:
+                bar(done, total)
+        return report
 
     stage("demonstration and DMP figure")
     dmp_figure(load_demonstration(demonstration_path(config.approach.demonstration)),
@@ -85,10 +100,10 @@ def reproduce(results: Path, work: Path, sizes: ReproduceSizes, seed: int = 0,
     bar = stage(f"collect {sizes.probes} probes")
     if not resume:
         discard_partial(dataset_path)
+    plan = uniform_plan(config, sizes.probes, seed)
     if not (resume and dataset_path.exists()):
-        collect(uniform_plan(config, sizes.probes, seed), dataset_path, workers=workers,
-                resume=resume, overwrite=True, progress=bar)
-    dataset = load_dataset(dataset_path)
+        collect(plan, dataset_path, workers=workers, resume=resume, overwrite=True, progress=bar)
+    dataset = _load_matching(dataset_path, plan.fingerprint())
     numbers["collection"] = {"probes": len(dataset), "contact": int(dataset.contact_mask.sum()),
                              "inserted": int(dataset.inserted.sum()),
                              "unconverged": int((~dataset.converged & ~dataset.inserted).sum())}
@@ -118,21 +133,17 @@ def reproduce(results: Path, work: Path, sizes: ReproduceSizes, seed: int = 0,
     figures.plot_rmse_vs_misalignment(rmse, results / "fig_rmse_vs_misalignment.png")
     numbers["rmse_vs_misalignment"] = {k: np.asarray(v).tolist() for k, v in rmse.items()}
 
-    protocols = ProtocolConfig()
+    policies = ("gp-sign", "gp-regression", "lfd", "spiral")
     evaluations = {}
     for protocol, n in (("known-location", sizes.known_location_episodes),
                         ("moving-hole", sizes.moving_hole_episodes)):
-        summaries, records = [], []
-        for name in ("gp-sign", "gp-regression", "lfd", "spiral"):
-            episodes = (sizes.spiral_episodes or n) if name == "spiral" else n
-            bar = stage(f"evaluate {name} on {protocol} ({episodes} episodes)")
-            got = evaluate(lambda: _env(config), make_policy(name, model), protocol, episodes,
-                           seed, protocols, progress=bar)
-            records += got
-            summaries.append(summarize(got))
-        write_results(summaries, records, results / f"eval_{protocol}.json",
-                      results / f"eval_{protocol}.md")
-        evaluations[protocol] = summaries
+        episodes = {name: (sizes.spiral_episodes or n) if name == "spiral" else n
+                    for name in policies}
+        evaluations[protocol] = evaluate_policies(
+            config, policies, protocol, episodes, seed, protocols=ProtocolConfig(),
+            model_path=model_path, workers=workers, results=results,
+            progress=evaluation_stages(f"evaluate {{policy}} on {protocol} "
+                                       "({episodes} episodes)")).summaries
     numbers["evaluations"] = evaluations
 
     noisy_config = config.replace(**NOISE)
@@ -140,23 +151,21 @@ def reproduce(results: Path, work: Path, sizes: ReproduceSizes, seed: int = 0,
     bar = stage(f"sensor noise: collect {sizes.noise_probes} noisy probes")
     if not resume:
         discard_partial(noisy_path)
+    noisy_plan = uniform_plan(noisy_config, sizes.noise_probes, seed)
     if not (resume and noisy_path.exists()):
-        collect(uniform_plan(noisy_config, sizes.noise_probes, seed), noisy_path,
-                workers=workers, resume=resume, overwrite=True, progress=bar)
-    noisy = load_dataset(noisy_path)
+        collect(noisy_plan, noisy_path, workers=workers, resume=resume, overwrite=True,
+                progress=bar)
+    noisy = _load_matching(noisy_path, noisy_plan.fingerprint())
     noisy_model, noisy_metrics = train_model(noisy, seed=seed)
     save_trained(noisy_model, noisy_metrics, noisy, work / "model_noisy.npz")
-    summaries, records = [], []
-    for name in ("gp-sign", "gp-regression"):
-        bar = stage(f"sensor noise: evaluate {name}")
-        got = evaluate(lambda: _env(noisy_config), make_policy(name, noisy_model),
-                       "known-location", sizes.noise_episodes, seed, protocols, progress=bar)
-        records += got
-        summaries.append(summarize(got))
-    write_results(summaries, records, results / "eval_noise.json", results / "eval_noise.md",
-                  header=f"F/T noise σ = {NOISE['force_noise_std_n']} N, "
-                         f"{NOISE['torque_noise_std_nm']} N·m; trained on noisy data.\n\n")
-    numbers["noise"] = {"train": noisy_metrics, "evaluations": summaries}
+    noise = evaluate_policies(
+        noisy_config, ("gp-sign", "gp-regression"), "known-location", sizes.noise_episodes,
+        seed, protocols=ProtocolConfig(), model_path=work / "model_noisy.npz", workers=workers,
+        results=results, stem="eval_noise",
+        header=f"F/T noise σ = {NOISE['force_noise_std_n']} N, "
+               f"{NOISE['torque_noise_std_nm']} N·m; trained on noisy data.\n\n",
+        progress=evaluation_stages("sensor noise: evaluate {policy}"))
+    numbers["noise"] = {"train": noisy_metrics, "evaluations": noise.summaries}
     numbers["wall_time_s"] = time.perf_counter() - started
     numbers["machine"] = {"python": platform.python_version(), "platform": platform.platform()}
     write_text_atomic(results / "numbers.json", json.dumps(numbers, indent=1, default=float))
@@ -171,16 +180,27 @@ def _env(config: PegInHoleConfig) -> Any:
     return PegInHoleEnv(config)
 
 
+def _load_matching(path: Path, fingerprint: str) -> Any:
+    """The dataset at `path`, refused if another plan (config, size, seed) produced it: with
+    `resume`, a dataset left in the work folder by a different run must not be reused."""
+    dataset = load_dataset(path)
+    if dataset.meta.get("plan_fingerprint") != fingerprint:
+        raise DatasetError(f"{path} was collected with another configuration, size or seed; "
+                           "delete it, use another work folder, or run without resume")
+    return dataset
+
+
 def _subset(dataset: Any, n: int, seed: int) -> Any:
-    from dataclasses import replace
+    """`n` random probes of the dataset: every per-probe array subset alike, traces dropped."""
+    from dataclasses import fields, replace
 
     if n >= len(dataset):
         return dataset
     idx = np.sort(np.random.default_rng(seed + 1).permutation(len(dataset))[:n])
-    return replace(dataset, wrench=dataset.wrench[idx], offset=dataset.offset[idx],
-                   converged=dataset.converged[idx], inserted=dataset.inserted[idx],
-                   probe_seed=dataset.probe_seed[idx], duration_s=dataset.duration_s[idx],
-                   traces=None)
+    per_probe = {f.name: getattr(dataset, f.name)[idx] for f in fields(dataset)
+                 if isinstance(getattr(dataset, f.name), np.ndarray)
+                 and getattr(dataset, f.name).shape[:1] == (len(dataset),)}
+    return replace(dataset, traces=None, **per_probe)
 
 
 def _write_gpc_table(metrics: dict[str, Any], path: Path, probes: int) -> None:

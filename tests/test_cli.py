@@ -101,3 +101,131 @@ def test_evaluate_refuses_a_model_for_another_geometry(tmp_path: Path) -> None:
         got = runner.invoke(app, ["evaluate", "--policy", "gp-sign", "--episodes", "1",
                                   "--force", "--model", str(model), "--results", str(tmp_path)])
     assert got.exit_code == 0, got.output
+
+
+# -- evaluate, reproduce and bench: parallel episodes, config options, one-line errors -------
+
+def _message(output: str) -> str:
+    """The output with typer's error box and line wrapping undone (one line per message)."""
+    return " ".join(output.translate({ord(c): " " for c in "│╭╮╰╯─"}).split())
+
+
+def _refused(args: list[str], message: str) -> None:
+    result = runner.invoke(app, args)
+    assert result.exit_code == 2, result.output
+    assert message in _message(result.output)
+    assert "Traceback" not in result.output
+
+
+def test_evaluate_gives_the_same_episodes_for_any_worker_count(tmp_path: Path) -> None:
+    import json
+
+    episodes = {}
+    for workers in ("1", "2"):
+        got = runner.invoke(app, ["evaluate", "--policy", "lfd", "--episodes", "2",
+                                  "--workers", workers, "--set", "mode=hover",
+                                  "--results", str(tmp_path / workers)])
+        assert got.exit_code == 0, got.output
+        path = tmp_path / workers / "eval_known-location_lfd.json"
+        episodes[workers] = json.loads(path.read_text())["episodes"]
+    assert episodes["1"] == episodes["2"] and len(episodes["1"]) == 2
+
+
+@pytest.mark.parametrize(("extra", "message"), [
+    (["--policy", "telepathy"], "unknown policy 'telepathy'"),
+    (["--policy", "gp-sign"], "policy 'gp-sign' needs a trained model"),
+    (["--policy", "lfd", "--protocol", "sideways"], "unknown protocol 'sideways'"),
+    (["--policy", "lfd", "--model", "/nonexistent/m.npz"], "no such model file"),
+    (["--policy", "lfd", "--workers", "0"], "'--workers': Input should be greater than or"),
+    (["--policy", "lfd", "--set", "gamma=2"], "gac.gamma"),
+    (["--policy", "lfd", "--minari", "pih/lfd"], "must look like [namespace/]name-vN"),
+])
+def test_evaluate_bad_input_is_one_message(extra: list[str], message: str,
+                                           tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+                                           ) -> None:
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    if "--minari" in extra:
+        pytest.importorskip("minari", reason="minari not installed (pip install 'pih[minari]')")
+    _refused(["evaluate", "--episodes", "1", "--results", str(tmp_path / "res"), *extra],
+             message)
+    assert not (tmp_path / "res").exists()
+
+
+def test_evaluate_refuses_a_bad_protocols_file_and_results_path(tmp_path: Path) -> None:
+    protocols = tmp_path / "protocols.yaml"
+    protocols.write_text("- not\n- a mapping\n")
+    _refused(["evaluate", "--policy", "lfd", "--protocols", str(protocols)],
+             "expected a mapping")
+    protocols.write_text("known_location_episodes: 3\nshoe_size: 44\n")
+    _refused(["evaluate", "--policy", "lfd", "--protocols", str(protocols)],
+             "unknown protocol keys ['shoe_size']")
+    (tmp_path / "file").write_text("")
+    _refused(["evaluate", "--policy", "lfd", "--results", str(tmp_path / "file")], "is a file")
+
+
+def test_evaluate_minari_spiral_is_refused(tmp_path: Path,
+                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    pytest.importorskip("minari", reason="minari not installed (pip install 'pih[minari]')")
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    _refused(["evaluate", "--policy", "spiral", "--minari", "pih/spiral-v0",
+              "--results", str(tmp_path / "res")], "step-based policies only")
+
+
+def test_evaluate_records_a_minari_dataset(tmp_path: Path,
+                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    minari = pytest.importorskip("minari",
+                                 reason="minari not installed (pip install 'pih[minari]')")
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    got = runner.invoke(app, ["evaluate", "--policy", "lfd", "--episodes", "1", "--workers", "1",
+                              "--set", "mode=hover", "--results", str(tmp_path / "res"),
+                              "--minari", "pih/lfd-v0"])
+    assert got.exit_code == 0, got.output
+    assert "wrote Minari dataset pih/lfd-v0 (1 episodes)" in got.output
+    dataset = minari.load_dataset("pih/lfd-v0")
+    assert dataset.total_episodes == 1 and dataset.total_steps == 10  # lfd: max_probes
+    _refused(["evaluate", "--policy", "lfd", "--episodes", "1", "--minari", "pih/lfd-v0",
+              "--results", str(tmp_path / "res")], "already exists")
+
+
+def test_reproduce_takes_config_and_set() -> None:
+    result = runner.invoke(app, ["reproduce", "--help"])
+    assert result.exit_code == 0
+    assert "--config" in result.output and "--set" in result.output
+
+
+def test_reproduce_bad_input_is_one_message(tmp_path: Path) -> None:
+    _refused(["reproduce", "--quick", "--set", "gamma=2", "--results", str(tmp_path / "r"),
+              "--work", str(tmp_path / "w")], "gac.gamma")
+    _refused(["reproduce", "--quick", "--set", "gamma", "--results", str(tmp_path / "r")],
+             "--set expects KEY=VALUE")
+    (tmp_path / "file").write_text("")
+    _refused(["reproduce", "--quick", "--results", str(tmp_path / "file")], "is a file")
+    _refused(["reproduce", "--quick", "--workers", "0"],
+             "'--workers': Input should be greater than or equal to 1")
+    assert not (tmp_path / "r").exists() and not (tmp_path / "w").exists()
+
+
+def test_reproduce_passes_the_resolved_config(monkeypatch: pytest.MonkeyPatch,
+                                              tmp_path: Path) -> None:
+    import learners.reproduce
+
+    seen = {}
+
+    def fake(results, work, sizes, **kwargs):  # the pipeline itself takes minutes
+        seen.update(kwargs, results=results, work=work)
+        return {}
+
+    monkeypatch.setattr(learners.reproduce, "reproduce", fake)
+    result = runner.invoke(app, ["reproduce", "--quick", "--set", "gamma=0.4", "--workers", "2",
+                                 "--results", str(tmp_path / "r"), "--work", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    assert seen["config"].gac.gamma == 0.4 and seen["workers"] == 2
+    assert seen["command"] == "pih reproduce --quick --set gamma=0.4 --seed 0"
+    assert seen["work"] == tmp_path / "quick"
+
+
+def test_bench_bad_input_is_one_message(tmp_path: Path) -> None:
+    _refused(["bench", "--only", "raw,teleport"], "unknown sections ['teleport']")
+    _refused(["bench", "--eval-episodes", "3"],
+             "'--eval-episodes': Input should be greater than or equal to 10")
+    _refused(["bench", "--out", str(tmp_path)], "is a directory")
