@@ -101,6 +101,7 @@ class EpisodeRecord:
     failure: str | None
     initial_offset_m: list[float] = field(default_factory=list)
     hole_xy_m: list[float] = field(default_factory=list)
+    time_split_s: list[float] = field(default_factory=list)  # peg_env.env.TIME_SPLIT order
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
@@ -154,7 +155,8 @@ def run_episode(env: PegInHoleEnv, policy: Any, protocol: str, episode: int, see
         success=bool(info["inserted"]), probes=int(info["probes"]),
         time_to_insertion_s=elapsed if info["inserted"] else None, episode_time_s=elapsed,
         peak_force_n=float(info["peak_force"]), failure=info["failure"],
-        initial_offset_m=initial, hole_xy_m=[float(v) for v in info["hole_xy"]])
+        initial_offset_m=initial, hole_xy_m=[float(v) for v in info["hole_xy"]],
+        time_split_s=[float(v) for v in info["time_split_s"]])
 
 
 def evaluate(make_env: Callable[[], PegInHoleEnv], policy: Any, protocol: str, episodes: int,

@@ -12,7 +12,7 @@ import json
 import platform
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -25,10 +25,11 @@ from peg_env.demonstration import load_demonstration
 
 from . import figures
 from .analysis import dmp_figure, gac_figure, rmse_vs_misalignment, wrench_sweep
-from .collect import DatasetError, collect, discard_partial, load_dataset, uniform_plan
+from .collect import collect_once, uniform_plan
 from .evaluate import ProtocolConfig, evaluate_policies, markdown_table
 from .gp import MisalignmentModel
 from .train import save_trained, train_model
+from .transient import TransientSizes, run_transient_experiment
 
 PAPER = {"gpc_accuracy": {"x": 0.97, "y": 1.0},
          "known-location": {"gp-sign": (79, 80), "lfd": (0, 80)},
@@ -49,12 +50,15 @@ class ReproduceSizes:
     spiral_episodes: int | None = None  # None: as many as the others
     noise_probes: int = 1200
     noise_episodes: int = 80
+    transient: TransientSizes = TransientSizes()
 
     @classmethod
     def quick(cls) -> ReproduceSizes:
         return cls(probes=200, sweep_points=15, rmse_models=3, rmse_subset=150,
                    known_location_episodes=8, moving_hole_episodes=6, spiral_episodes=3,
-                   noise_probes=200, noise_episodes=6)
+                   noise_probes=200, noise_episodes=6,
+                   transient=TransientSizes(probes=150, splits=2, subset=120, episodes=8,
+                                            moving_hole_episodes=4, noise_episodes=4))
 
 
 def reproduce(results: Path, work: Path, sizes: ReproduceSizes, seed: int = 0,
@@ -68,7 +72,7 @@ def reproduce(results: Path, work: Path, sizes: ReproduceSizes, seed: int = 0,
     results.mkdir(parents=True, exist_ok=True)
     work.mkdir(parents=True, exist_ok=True)
     config = config or build_config()
-    numbers: dict[str, Any] = {"seed": seed, "sizes": sizes.__dict__, "command": command,
+    numbers: dict[str, Any] = {"seed": seed, "sizes": asdict(sizes), "command": command,
                                "config_hash": config.config_hash(), "config": config.to_dict()}
     started = time.perf_counter()
 
@@ -96,14 +100,9 @@ def reproduce(results: Path, work: Path, sizes: ReproduceSizes, seed: int = 0,
     gac_figure(_env(config.replace(mode="hover")), (0.004, 0.0), 2.0,
                results / "fig_gac_convergence.png")
 
-    dataset_path = work / "probes.npz"
     bar = stage(f"collect {sizes.probes} probes")
-    if not resume:
-        discard_partial(dataset_path)
-    plan = uniform_plan(config, sizes.probes, seed)
-    if not (resume and dataset_path.exists()):
-        collect(plan, dataset_path, workers=workers, resume=resume, overwrite=True, progress=bar)
-    dataset = _load_matching(dataset_path, plan.fingerprint())
+    dataset = collect_once(uniform_plan(config, sizes.probes, seed), work / "probes.npz",
+                           workers, resume, bar)
     numbers["collection"] = {"probes": len(dataset), "contact": int(dataset.contact_mask.sum()),
                              "inserted": int(dataset.inserted.sum()),
                              "unconverged": int((~dataset.converged & ~dataset.inserted).sum())}
@@ -133,7 +132,7 @@ def reproduce(results: Path, work: Path, sizes: ReproduceSizes, seed: int = 0,
     figures.plot_rmse_vs_misalignment(rmse, results / "fig_rmse_vs_misalignment.png")
     numbers["rmse_vs_misalignment"] = {k: np.asarray(v).tolist() for k, v in rmse.items()}
 
-    policies = ("gp-sign", "gp-regression", "lfd", "spiral")
+    policies = ("gp-sign", "gp-regression", "analytic", "lfd", "spiral")
     evaluations = {}
     for protocol, n in (("known-location", sizes.known_location_episodes),
                         ("moving-hole", sizes.moving_hole_episodes)):
@@ -147,15 +146,9 @@ def reproduce(results: Path, work: Path, sizes: ReproduceSizes, seed: int = 0,
     numbers["evaluations"] = evaluations
 
     noisy_config = config.replace(**NOISE)
-    noisy_path = work / "probes_noisy.npz"
     bar = stage(f"sensor noise: collect {sizes.noise_probes} noisy probes")
-    if not resume:
-        discard_partial(noisy_path)
-    noisy_plan = uniform_plan(noisy_config, sizes.noise_probes, seed)
-    if not (resume and noisy_path.exists()):
-        collect(noisy_plan, noisy_path, workers=workers, resume=resume, overwrite=True,
-                progress=bar)
-    noisy = _load_matching(noisy_path, noisy_plan.fingerprint())
+    noisy = collect_once(uniform_plan(noisy_config, sizes.noise_probes, seed),
+                         work / "probes_noisy.npz", workers, resume, bar)
     noisy_model, noisy_metrics = train_model(noisy, seed=seed)
     save_trained(noisy_model, noisy_metrics, noisy, work / "model_noisy.npz")
     noise = evaluate_policies(
@@ -166,6 +159,13 @@ def reproduce(results: Path, work: Path, sizes: ReproduceSizes, seed: int = 0,
                f"{NOISE['torque_noise_std_nm']} N·m; trained on noisy data.\n\n",
         progress=evaluation_stages("sensor noise: evaluate {policy}"))
     numbers["noise"] = {"train": noisy_metrics, "evaluations": noise.summaries}
+    transient = run_transient_experiment(
+        config, NOISE, work, results, sizes.transient,
+        {"noise-free": model_path, "F/T noise": work / "model_noisy.npz"}, seed=seed,
+        workers=workers, resume=resume, stage=stage, evaluation_stages=evaluation_stages)
+    numbers["transient"] = {name: {k: run[k] for k in ("contact_time_s", "sufficient",
+                                                      "summaries", "time_split_s")}
+                            for name, run in transient["runs"].items()}
     numbers["wall_time_s"] = time.perf_counter() - started
     numbers["machine"] = {"python": platform.python_version(), "platform": platform.platform()}
     write_text_atomic(results / "numbers.json", json.dumps(numbers, indent=1, default=float))
@@ -178,16 +178,6 @@ def _env(config: PegInHoleConfig) -> Any:
     from peg_env.env import PegInHoleEnv
 
     return PegInHoleEnv(config)
-
-
-def _load_matching(path: Path, fingerprint: str) -> Any:
-    """The dataset at `path`, refused if another plan (config, size, seed) produced it: with
-    `resume`, a dataset left in the work folder by a different run must not be reused."""
-    dataset = load_dataset(path)
-    if dataset.meta.get("plan_fingerprint") != fingerprint:
-        raise DatasetError(f"{path} was collected with another configuration, size or seed; "
-                           "delete it, use another work folder, or run without resume")
-    return dataset
 
 
 def _subset(dataset: Any, n: int, seed: int) -> Any:
@@ -236,15 +226,16 @@ def results_readme(numbers: dict[str, Any], sizes: ReproduceSizes) -> str:
         "## Table II: insertion success",
         "",
         "| experiment | LfD+SL (gp-sign) ours | paper | LfD ours | paper | gp-regression ours |"
-        " spiral ours |",
-        "|---|---|---|---|---|---|---|",
+        " analytic (closed form) | spiral ours |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for protocol in ("moving-hole", "known-location"):
         b = by[protocol]
         k, n = PAPER[protocol]["gp-sign"]
         k0, n0 = PAPER[protocol]["lfd"]
         lines.append(f"| {protocol} | {_rate(b['gp-sign'])} | {k}/{n} | {_rate(b['lfd'])} | "
-                     f"{k0}/{n0} | {_rate(b['gp-regression'])} | {_rate(b['spiral'])} |")
+                     f"{k0}/{n0} | {_rate(b['gp-regression'])} | {_rate(b['analytic'])} | "
+                     f"{_rate(b['spiral'])} |")
     lines += [
         "",
         "- LfD: a U[-R, R]² error lands inside the 1 mm capture radius with probability "
@@ -255,8 +246,16 @@ def results_readme(numbers: dict[str, Any], sizes: ReproduceSizes) -> str:
         "geometry exact, which is why it can match or exceed the robot's rate.",
         "- Moving hole: the camera model (bias (4, −3) mm, noise 1.5 mm per axis) is ours, the "
         "paper does not give its numbers; errors beyond R can leave the method's working range.",
+        "- Moving hole: with our Cartesian wrist, moving the hole changes no physics (the wrist's "
+        "stiffness and the contact are the same everywhere in the region), so this row differs "
+        "from known-location only in its error distribution.",
         "- Spiral search is bounded by the same 15 mm divergence rule as every policy, which "
         "rules out errors larger than about 7.5 mm for a spiral centred on the estimate.",
+        "- analytic: the closed form the paper argues against (after Gottschlich and Kak): the "
+        "moments give the support's centroid, the overlap geometry (uniform pressure) its "
+        "distance; calibrated grasp and exact geometry make this its best case. The simulated "
+        "contact puts the load on a few points per wedge, not a uniform pressure, so its size "
+        "estimate runs 1.4-1.7× long; halving on sign flips absorbs that.",
         "",
         "Full tables (probes per success, simulated time to insertion, peak force, failures):",
         "",
@@ -287,5 +286,13 @@ def results_readme(numbers: dict[str, Any], sizes: ReproduceSizes) -> str:
         "F/T noise σ = 0.2 N and 0.01 N·m, models trained on equally noisy data:",
         "",
         markdown_table(numbers["noise"]["evaluations"]),
+        "## Learning from the transient (gp-transient)",
+        "",
+        "Probes stopped a fixed time after first contact instead of at convergence; the study, "
+        "the chosen contact times and where the time goes are in `TRANSIENT.md`.",
+        "",
+        *[line for name, run in numbers["transient"].items() for line in (
+            f"{name}: contact time {run['contact_time_s'] * 1e3:g} ms.", "",
+            markdown_table(run["summaries"]))],
     ]
     return "\n".join(lines) + "\n"

@@ -12,13 +12,17 @@ splits, as the RMSE study does on the converged wrench.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from peg_env.config import build_config
+from peg_env.atomic_io import write_text_atomic
+from peg_env.config import PegInHoleConfig, build_config
 
 from .collect import Dataset
 
@@ -154,3 +158,136 @@ def time_split_means(records: list[Any]) -> dict[str, float]:
     if wins.size == 0:
         return {phase: float("nan") for phase in TIME_SPLIT}
     return {phase: float(v) for phase, v in zip(TIME_SPLIT, wins.mean(axis=0), strict=True)}
+
+
+@dataclass(frozen=True)
+class TransientSizes:
+    """Sizes of the transient experiment (`pih reproduce` stage)."""
+
+    probes: int = 1200  # per full-rate collection (noise-free and noisy) and per training set
+    splits: int = 50  # random splits per contact time in the study
+    subset: int = 600  # probes per split (75 % train, 25 % test)
+    episodes: int = 500  # known-location episodes per policy, noise-free
+    moving_hole_episodes: int = 50
+    noise_episodes: int = 200  # known-location episodes per policy under F/T noise
+
+
+def run_transient_experiment(config: PegInHoleConfig, noise: dict[str, float], work: Path,
+                             results: Path, sizes: TransientSizes, converged_models: dict[
+                                 str, Path], seed: int = 0, workers: int | None = None,
+                             resume: bool = False, stage: Callable[[str], Any] = print,
+                             evaluation_stages: Callable[[str], Any] | None = None
+                             ) -> dict[str, Any]:
+    """Full-rate collections, the contact-time study, then gp-transient (trained on probes
+    stopped at the shortest sufficient contact time) against gp-regression (converged probes,
+    `converged_models["noise-free" | "F/T noise"]`) on the protocols; writes
+    `results/TRANSIENT.md`, `transient_study.json`, `fig_accuracy_vs_contact_time.png` and the
+    evaluation tables `eval_transient*.md`."""
+    from . import figures
+    from .collect import collect_once, uniform_plan
+    from .evaluate import ProtocolConfig, evaluate_policies
+    from .train import save_trained, train_model
+
+    noisy_config = config.replace(**noise)
+    full = {}
+    for name, cfg, offset in (("noise-free", config, 0), ("F/T noise", noisy_config, 1)):
+        bar = stage(f"transient: collect {sizes.probes} probes with 280 Hz traces ({name})")
+        plan = uniform_plan(cfg, sizes.probes, seed + 10 + offset, traces=True,
+                            trace_rate_hz=cfg.wrist.control_rate_hz)
+        full[name] = collect_once(plan, work / f"transient_{offset}.npz", workers, resume, bar)
+    series = {"noise-free, 10 ms window": (full["noise-free"], 0.01),
+              "F/T noise, 10 ms window": (full["F/T noise"], 0.01),
+              "F/T noise, whole-contact window": (full["F/T noise"], None)}
+    bar = stage(f"transient: contact-time study, {sizes.splits} splits per point")
+    study = contact_time_study(series, n_splits=sizes.splits, subset=sizes.subset, seed=seed,
+                               progress=bar)
+    contact_s = {name: float(np.nanmean(d.duration_s - d.contact_start_s)) for name, d in
+                 (("noise-free, 10 ms window", full["noise-free"]),
+                  ("F/T noise, 10 ms window", full["F/T noise"]),
+                  ("F/T noise, whole-contact window", full["F/T noise"]))}
+    figures.plot_accuracy_vs_contact_time(study, contact_s,
+                                          results / "fig_accuracy_vs_contact_time.png")
+    numbers: dict[str, Any] = {"study": study, "converged_contact_s": contact_s, "runs": {}}
+    runs = (("noise-free", "clean", config, "noise-free, 10 ms window", 0.01, sizes.episodes),
+            ("F/T noise", "noisy", noisy_config, "F/T noise, whole-contact window", None,
+             sizes.noise_episodes))
+    for name, slug, cfg, series_name, window, episodes in runs:
+        chosen = shortest_sufficient_contact_time(study, series_name)
+        t = chosen if chosen is not None else max(study["contact_times_s"])
+        rule = {"stop_rule": "contact_time", "contact_time_s": t,
+                "contact_window_s": t if window is None else min(window, t)}
+        early = cfg.replace(**rule)
+        bar = stage(f"transient ({name}): collect {sizes.probes} probes stopped {t * 1e3:g} ms "
+                    "after contact, train")
+        data = collect_once(uniform_plan(early, sizes.probes, seed + 20),
+                            work / f"transient_rule_{slug}.npz", workers, resume, bar)
+        model, metrics = train_model(data, seed=seed)
+        model_path = save_trained(model, metrics, data, work / f"model_transient_{slug}.npz")
+        stem = f"eval_transient_{slug}"
+        protocols = (("known-location", episodes),) + (
+            (("moving-hole", sizes.moving_hole_episodes),) if name == "noise-free" else ())
+        summaries, splits = [], {}
+        for protocol, n in protocols:
+            pair = [evaluate_policies(cfg, ["gp-regression"], protocol, n, seed,
+                                      protocols=ProtocolConfig(),
+                                      model_path=converged_models[name], workers=workers,
+                                      results=work, stem=f"{stem}_{protocol}_converged",
+                                      progress=evaluation_stages and evaluation_stages(
+                                          f"transient ({name}): {{policy}} on {protocol}")),
+                    evaluate_policies(early, ["gp-transient"], protocol, n, seed,
+                                      protocols=ProtocolConfig(), model_path=model_path,
+                                      workers=workers, results=work,
+                                      stem=f"{stem}_{protocol}_early",
+                                      progress=evaluation_stages and evaluation_stages(
+                                          f"transient ({name}): {{policy}} on {protocol}"))]
+            for ev in pair:
+                summaries += ev.summaries
+                splits[f"{protocol}/{ev.summaries[0]['policy']}"] = time_split_means(ev.records)
+        numbers["runs"][name] = {"contact_time_s": t, "sufficient": chosen is not None,
+                                 "rule": rule, "train": metrics, "summaries": summaries,
+                                 "time_split_s": splits}
+    write_text_atomic(results / "transient_study.json",
+                      json.dumps(numbers, indent=1, default=float))
+    write_text_atomic(results / "TRANSIENT.md", transient_report(numbers))
+    return numbers
+
+
+def transient_report(numbers: dict[str, Any]) -> str:
+    """results/TRANSIENT.md: the study table, the chosen contact times, the policy pair and
+    where each policy's time goes."""
+    from peg_env.env import TIME_SPLIT
+
+    from .evaluate import markdown_table as eval_table
+
+    study = numbers["study"]
+    lines = ["# Learning from the wrench before it converges", "",
+             "Regenerated by `pih reproduce` (stage \"transient\"). Each probe of a full-rate "
+             "collection is cut at the contact time: the prefix wrench is exactly what a probe "
+             "stopped there by `probe.stop_rule: contact_time` reports (tested). "
+             f"{study['n_splits']} random splits of {study['subset']} contact probes per point "
+             "(75 % train); GP hyper-parameters searched on each point's first split.", "",
+             "## Accuracy and RMSE against contact time", "", markdown_table(study),
+             "Mean time in contact of a converged probe: " + ", ".join(
+                 f"{k}: {v * 1e3:.0f} ms" for k, v in numbers["converged_contact_s"].items())
+             + ". Figure: `fig_accuracy_vs_contact_time.png`.", ""]
+    for name, run in numbers["runs"].items():
+        t = run["contact_time_s"] * 1e3
+        verdict = ("the shortest studied contact time whose accuracy is within 0.01 and RMSE "
+                   "within 20 % of the converged probe's" if run["sufficient"] else
+                   "no studied contact time was as accurate as the converged probe; the "
+                   "longest one was used")
+        lines += [f"## gp-transient against gp-regression: {name}", "",
+                  f"gp-transient probes stop {t:g} ms after first contact ({verdict}); its GP "
+                  f"was trained on {run['train']['n_train']} probes collected with that rule "
+                  f"(held-out sign accuracy x {run['train']['sign_acc_x']:.3f}, "
+                  f"y {run['train']['sign_acc_y']:.3f}; RMSE x "
+                  f"{run['train']['rmse_x'] * 1e3:.2f} mm, y {run['train']['rmse_y'] * 1e3:.2f}"
+                  " mm).", "", eval_table(run["summaries"]),
+                  "Where the simulated time of a successful episode goes (s, mean):", "",
+                  "| protocol / policy | " + " | ".join(TIME_SPLIT) + " | total |",
+                  "|---|" + "---|" * (len(TIME_SPLIT) + 1)]
+        for key, split in run["time_split_s"].items():
+            lines.append(f"| {key} | " + " | ".join(f"{split[p]:.3f}" for p in TIME_SPLIT)
+                         + f" | {sum(split.values()):.3f} |")
+        lines.append("")
+    return "\n".join(lines) + "\n"
