@@ -25,6 +25,7 @@ contact:
   margin_m: 0.0  # m, contact detection margin
   ccd_tolerance: 1.0e-10  # m, convex collider tolerance (1e-6 gave bogus deep contacts)
   ccd_iterations: 200  # count, convex collider iteration cap
+  model: reference  # -, contact geometry: "reference" (wedge meshes) or "fast" (spokes)
 sensor:
   force_noise_std_n: 0.0  # N, Gaussian noise per force component
   torque_noise_std_nm: 0.0  # N·m, Gaussian noise per torque component

@@ -75,6 +75,7 @@ class ContactConfig:
     margin_m: float = 0.0  # m, contact detection margin
     ccd_tolerance: float = 1e-10  # m, convex collider tolerance (1e-6 gave bogus deep contacts)
     ccd_iterations: int = 200  # count, convex collider iteration cap
+    model: str = "reference"  # -, contact geometry: "reference" (wedge meshes) or "fast" (spokes)
 
 
 @dataclass(frozen=True)
@@ -177,6 +178,7 @@ _SECTION_TYPES = {
     "approach": ApproachConfig,
 }
 APPROACH_MODES = ("dmp", "hover")
+CONTACT_MODELS = ("reference", "fast")
 
 
 def _key_index() -> dict[str, str]:
@@ -335,6 +337,7 @@ def validate(c: PegInHoleConfig) -> None:
     _require(ct.margin_m >= 0, "contact.margin_m", ct.margin_m, ">= 0")
     _require(ct.ccd_tolerance > 0, "contact.ccd_tolerance", ct.ccd_tolerance, "> 0")
     _require(ct.ccd_iterations >= 1, "contact.ccd_iterations", ct.ccd_iterations, ">= 1")
+    _require(ct.model in CONTACT_MODELS, "contact.model", ct.model, f"one of {CONTACT_MODELS}")
     _require(s.force_noise_std_n >= 0, "sensor.force_noise_std_n", s.force_noise_std_n, ">= 0")
     _require(s.torque_noise_std_nm >= 0, "sensor.torque_noise_std_nm", s.torque_noise_std_nm,
              ">= 0")

@@ -6,6 +6,21 @@ lie r (1/cos(π/N) - 1) further out: 24 µm for r = 11 mm, N = 48). A box closes
 hole is a mocap body, so reset can move it without recompiling. The wrist is a Cartesian 6-DoF
 chain (three slides, three hinges) driven by position actuators whose gains are the stiffness
 controller's K_s and critical damping; the peg hangs below the F/T sensor site.
+
+Two contact models (`contact.model`) share everything but the hole's collision geometry:
+
+- "reference": the peg cylinder collides with the wedges themselves. With multi-CCD, a peg face
+  resting on the rim touches each wedge under it at the corners of the wedge-top/peg-face
+  overlap: on each wedge boundary, at the polygon corner and where the boundary leaves the peg
+  (about 68 contacts from 19 general convex pairs).
+- "fast": the wedges are drawn but do not collide. Along each wedge boundary lies a capsule
+  "spoke" of radius `SPOKE_RADIUS_M` whose top is the top surface (z = 0) and whose inner cap
+  ends at the polygon corner: a peg face on it gets the same two contact points per boundary
+  (half the duplicates, about 34 contacts from 17 capsule pairs). The bore wall is a ring of
+  thin boxes whose inner faces are the polygon's sides, recessed `EDGE_RECESS_M` below the top
+  surface so the peg face resting on the spokes never touches them; they catch the peg's rim
+  when it overhangs the edge by less than the corners (capture radius) and guide it in the bore.
+  Measured equivalence to "reference": results/CONTACT_EQUIVALENCE.md.
 """
 
 from __future__ import annotations
@@ -21,6 +36,9 @@ PEG_BODY = "peg"
 HOLE_BODY = "hole"
 PEG_GEOM = "peg"
 JOINTS = ("slide_x", "slide_y", "slide_z", "hinge_x", "hinge_y", "hinge_z")
+SPOKE_RADIUS_M = 2e-5  # m, fast model: spoke capsule radius (50 µm gave worse moment equivalence)
+EDGE_RECESS_M = 5e-6  # m, fast model: bore boxes' top below the surface (>> resting penetration)
+EDGE_THICKNESS_M = 5e-4  # m, fast model: half-thickness of a bore box, radially
 
 
 def polygon_radius_error_m(radius_m: float, segments: int) -> float:
@@ -67,10 +85,14 @@ def build_mjcf(config: PegInHoleConfig) -> str:
 
     meshes = []
     wall_geoms = []
+    collides = "" if ct.model == "reference" else ' contype="0" conaffinity="0"'  # fast: drawn only
     for i in range(g.ring_segments):
         verts = " ".join(f"{v:.9g}" for v in wedge_vertices(config, i).ravel())
         meshes.append(f'<mesh name="wall{i}" vertex="{verts}"/>')
-        wall_geoms.append(f'<geom name="wall{i}" type="mesh" mesh="wall{i}" class="hole"/>')
+        wall_geoms.append(f'<geom name="wall{i}" type="mesh" mesh="wall{i}" '
+                          f'class="hole"{collides}/>')
+    if ct.model == "fast":
+        wall_geoms += _fast_hole_geoms(config)
     floor_half = g.surface_outer_radius_m
     friction = f"{g.friction:.6g} 0.005 0.0001"
     solref = f"{ct.solref_timeconst_s:.6g} {ct.solref_dampratio:.6g}"
@@ -130,6 +152,33 @@ def build_mjcf(config: PegInHoleConfig) -> str:
   </sensor>
 </mujoco>
 """
+
+
+def _fast_hole_geoms(config: PegInHoleConfig) -> list[str]:
+    """The "fast" model's colliders: a capsule spoke on each wedge boundary (its inner cap's tip
+    at the polygon corner, its top at z = 0) and a recessed box on each polygon side (bore)."""
+    g = config.geometry
+    n = g.ring_segments
+    half = math.pi / n
+    corner = g.hole_radius_m / math.cos(half)
+    w = SPOKE_RADIUS_M
+    r_in, r_out = corner + w, g.surface_outer_radius_m - w
+    box_half_width = g.hole_radius_m * math.tan(half)
+    box_half_height = 0.5 * (g.hole_depth_m - EDGE_RECESS_M)
+    box_r = g.hole_radius_m + EDGE_THICKNESS_M
+    geoms = []
+    for i in range(n):
+        c, s = math.cos(2 * math.pi * i / n + half), math.sin(2 * math.pi * i / n + half)
+        geoms.append(f'<geom name="spoke{i}" type="capsule" size="{w:.6g}" class="hole" '
+                     f'fromto="{r_in * c:.9g} {r_in * s:.9g} {-w:.9g} '
+                     f'{r_out * c:.9g} {r_out * s:.9g} {-w:.9g}"/>')
+    for i in range(n):
+        normal = 2 * math.pi * i / n
+        geoms.append(f'<geom name="bore{i}" type="box" class="hole" '
+                     f'size="{EDGE_THICKNESS_M:.6g} {box_half_width:.9g} {box_half_height:.9g}" '
+                     f'pos="{box_r * math.cos(normal):.9g} {box_r * math.sin(normal):.9g} '
+                     f'{-EDGE_RECESS_M - box_half_height:.9g}" euler="0 0 {normal:.9g}"/>')
+    return geoms
 
 
 def _peg_inertia_about_top(mass: float, radius: float, length: float) -> float:
