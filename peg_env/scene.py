@@ -166,10 +166,16 @@ def _fast_hole_geoms(config: PegInHoleConfig) -> list[str]:
     box_half_width = g.hole_radius_m * math.tan(half)
     box_half_height = 0.5 * (g.hole_depth_m - EDGE_RECESS_M)
     box_r = g.hole_radius_m + EDGE_THICKNESS_M
+    dmin, dmax, width = config.contact.solimp
+    # A spoke's contact stands for the two wedges' coincident contacts of the reference model:
+    # double its force per penetration (d/(1-d) -> 2d/(1-d), i.e. dmin -> 2 dmin/(1 + dmin); the
+    # stiffness, set by dmax and solref, is unchanged) and let it win the parameter mix.
+    spoke_solimp = f"{2 * dmin / (1 + dmin):.9g} {dmax:.9g} {width:.9g}"
     geoms = []
     for i in range(n):
         c, s = math.cos(2 * math.pi * i / n + half), math.sin(2 * math.pi * i / n + half)
         geoms.append(f'<geom name="spoke{i}" type="capsule" size="{w:.6g}" class="hole" '
+                     f'priority="1" solimp="{spoke_solimp}" '
                      f'fromto="{r_in * c:.9g} {r_in * s:.9g} {-w:.9g} '
                      f'{r_out * c:.9g} {r_out * s:.9g} {-w:.9g}"/>')
     for i in range(n):
