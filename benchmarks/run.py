@@ -37,14 +37,14 @@ def _nstep_rate(m: mujoco.MjModel, d: mujoco.MjData, repeats: int, steps: int) -
     return statistics.median(rates)
 
 
-def raw_step_rate(repeats: int, steps: int = 5000) -> dict[str, float]:
+def raw_step_rate(repeats: int, steps: int = 5000, model: str = "reference") -> dict[str, float]:
     """mj_step in C (nstep), no Python in the loop: with the peg resting on the rim, and in
     free space at the hover pose. A probe spends part of its steps descending out of contact,
     so the limit for one probe weights the two rates by its own share of contact ticks."""
     from peg_env.diagnostics import run_probe
     from peg_env.env import PegInHoleEnv
 
-    env = PegInHoleEnv(mode="hover")
+    env = PegInHoleEnv(mode="hover", model=model)
     m, d = env.physics.model, env.physics.data
     env.reset(seed=0, options={"offset": (0.004, 0.0)})
     free = _nstep_rate(m, d, repeats, steps // 5)
@@ -81,6 +81,99 @@ def env_probe_rate(repeats: int, probes: int = 40) -> dict[str, float]:
         step_rates.append(sim / env.config.wrist.timestep_s / wall)
     return {"probes_per_s": statistics.median(rates),
             "steps_per_s": statistics.median(step_rates)}
+
+
+def contact_models(repeats: int, probes: int = 40, steps: int = 5000) -> dict[str, dict]:
+    """Reference against fast contact model, side by side: probes through env.reset + env.step
+    on the same offsets, the two models interleaved in each repeat (so machine load hits both
+    alike) and the ratio taken per repeat; then each model's raw mj_step limit. Rates are
+    wall-clock; the CPU-time rates of this process are given too (less sensitive to other
+    jobs on a shared machine)."""
+    from peg_env.env import PegInHoleEnv
+
+    models = ("reference", "fast")
+    envs = {m: PegInHoleEnv(mode="hover", model=m) for m in models}
+    offsets = np.random.default_rng(0).uniform(-0.01, 0.01, size=(probes, 2))
+    wall: dict[str, list[float]] = {m: [] for m in models}
+    cpu: dict[str, list[float]] = {m: [] for m in models}
+    steps_done: dict[str, list[float]] = {m: [] for m in models}
+    for _ in range(repeats):
+        for m in models:
+            env, sim = envs[m], 0.0
+            start, start_cpu = time.perf_counter(), time.process_time()
+            for off in offsets:
+                env.reset(seed=0, options={"offset": off})
+                _, _, _, _, info = env.step([0.0, 0.0])
+                sim += info["sim_time"]
+            elapsed = time.perf_counter() - start
+            wall[m].append(probes / elapsed)
+            cpu[m].append(probes / (time.process_time() - start_cpu))
+            steps_done[m].append(sim / env.config.wrist.timestep_s / elapsed)
+    out: dict[str, dict] = {}
+    for m in models:
+        raw = raw_step_rate(max(5, repeats), steps, model=m)
+        env_steps = statistics.median(steps_done[m])
+        out[m] = {"probes_per_s": statistics.median(wall[m]),
+                  "cpu_probes_per_s": statistics.median(cpu[m]), "env_steps_per_s": env_steps,
+                  "raw": raw, "env_share_of_limit": env_steps / raw["limit_steps_per_s"]}
+    out["ratio"] = {"wall": statistics.median(f / r for f, r in zip(wall["fast"],
+                                                                      wall["reference"],
+                                                                      strict=True)),
+                    "cpu": statistics.median(f / r for f, r in zip(cpu["fast"], cpu["reference"],
+                                                                     strict=True))}
+    return out
+
+
+def collect_fast(probes: int, repeats: int, tmp: Path) -> dict[str, float]:
+    """`pih collect --n N --workers 2 --set model=fast`, wall time of the whole command."""
+    pih = [sys.executable, "-c", "from cli import app; app()"]
+    walls, peaks = [], []
+    for r in range(repeats):
+        wall, peak = _timed_subprocess(pih + ["collect", "--out", str(tmp / f"fast_{r}.npz"),
+                                              "--n", str(probes), "--workers", "2",
+                                              "--set", "model=fast", "--overwrite"])
+        walls.append(wall)
+        peaks.append(peak)
+    return {"wall_s": statistics.median(walls), "probes_per_s": probes / statistics.median(walls),
+            "peak_rss_mb": max(peaks), "repeats": repeats}
+
+
+def contact_report(models: dict, collect: dict | None, probes: int) -> list[str]:
+    ref, fast, ratio = models["reference"], models["fast"], models["ratio"]
+    lines = [
+        "## Contact models side by side (`contact.model`)",
+        "",
+        "Same 40 offsets through env.reset + env.step, the models interleaved in every repeat; "
+        "raw limits as above, per model.",
+        "",
+        "| quantity | reference | fast | target |",
+        "|---|---|---|---|",
+        f"| env.reset + env.step probes/s (wall) | {ref['probes_per_s']:.2f} | "
+        f"{fast['probes_per_s']:.2f} | |",
+        f"| ratio fast / reference (median of per-repeat ratios, wall) | | "
+        f"{ratio['wall']:.2f}x | ≥ 2.5x |",
+        f"| the same in process CPU time | {ref['cpu_probes_per_s']:.2f} | "
+        f"{fast['cpu_probes_per_s']:.2f} ({ratio['cpu']:.2f}x) | |",
+    ]
+    for label, key, fmt in (("raw `mj_step` rate in contact (nstep in C)", "steps_per_s", ".0f"),
+                            ("peg contacts at rest on the rim", "contacts", "d"),
+                            ("raw `mj_step` rate in free space", "free_steps_per_s", ".0f"),
+                            ("limit for one probe's mix of steps", "limit_steps_per_s", ".0f"),
+                            ("ideal probes/s (limit)", "ideal_probes_per_s", ".2f")):
+        lines.append(f"| {label} | {ref['raw'][key]:{fmt}} | {fast['raw'][key]:{fmt}} | |")
+    lines += [
+        f"| env physics steps/s | {ref['env_steps_per_s']:.0f} | {fast['env_steps_per_s']:.0f} "
+        "| |",
+        f"| env / raw limit of its model | {ref['env_share_of_limit']:.0%} | "
+        f"{fast['env_share_of_limit']:.0%} | ≥ 85 % |",
+        "",
+    ]
+    if collect is not None:
+        lines += [f"`pih collect --n {probes} --workers 2 --set model=fast`: "
+                  f"{collect['wall_s']:.1f} s wall (median of {collect['repeats']}), "
+                  f"{collect['probes_per_s']:.1f} probes/s, peak RSS "
+                  f"{collect['peak_rss_mb']:.0f} MB (target < 30 s).", ""]
+    return lines
 
 
 def _timed_subprocess(args: list[str]) -> tuple[float, float]:
@@ -139,7 +232,7 @@ def soak(probes: int, report_every: int) -> list[dict[str, float]]:
 
 
 def write_report(path: Path, raw: dict, env: dict, costs: dict, soak_rows: list,
-                 args: argparse.Namespace) -> None:
+                 args: argparse.Namespace, contact_lines: list[str] | None = None) -> None:
     ratio = env["steps_per_s"] / raw["limit_steps_per_s"]
     lines = [
         "# Benchmarks",
@@ -185,6 +278,8 @@ def write_report(path: Path, raw: dict, env: dict, costs: dict, soak_rows: list,
         growth = soak_rows[-1]["rss_mb"] - soak_rows[0]["rss_mb"]
         lines += ["", f"Throughput spread over the soak: {min(rates):.2f}–{max(rates):.2f} "
                       f"probes/s; RSS change first to last block: {growth:+.1f} MB."]
+    if contact_lines:
+        lines += [""] + contact_lines
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
@@ -193,8 +288,32 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=3, help="runs per figure (median)")
     parser.add_argument("--probes", type=int, default=1200, help="probes for collect/train")
     parser.add_argument("--soak", type=int, default=10000, help="probes in the soak")
-    parser.add_argument("--out", type=Path, default=ROOT / "results" / "BENCHMARKS.md")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="report path (default results/BENCHMARKS.md, or "
+                             "results/BENCHMARKS_CONTACT.md with --section contact)")
+    parser.add_argument("--section", choices=("all", "contact"), default="all",
+                        help="'contact': only the contact-model comparison and the fast collect")
     args = parser.parse_args(argv)
+    if args.section == "contact":
+        out = args.out or ROOT / "results" / "BENCHMARKS_CONTACT.md"
+        print("contact models ...", flush=True)
+        models = contact_models(max(5, args.repeats))
+        print(models, flush=True)
+        with tempfile.TemporaryDirectory() as tmp:
+            print("collect (fast) ...", flush=True)
+            collect = collect_fast(args.probes, args.repeats, Path(tmp))
+        print(collect, flush=True)
+        head = ["# Benchmarks: contact models", "",
+                f"Command: `python -m benchmarks --section contact --repeats {args.repeats} "
+                f"--probes {args.probes}`",
+                f"Machine: {platform.platform()}, {os.cpu_count()} cores, Python "
+                f"{platform.python_version()}, MuJoCo {mujoco.__version__}, numpy "
+                f"{np.__version__}.", ""]
+        out.write_text("\n".join(head + contact_report(models, collect, args.probes)) + "\n",
+                       encoding="utf-8")
+        print(f"wrote {out}")
+        return
+    args.out = args.out or ROOT / "results" / "BENCHMARKS.md"
     print("raw step rate ...", flush=True)
     raw = raw_step_rate(max(5, args.repeats))
     print(raw, flush=True)
@@ -207,5 +326,10 @@ def main(argv: list[str] | None = None) -> None:
     print(costs, flush=True)
     print("soak ...", flush=True)
     rows = soak(args.soak, max(1, args.soak // 10))
-    write_report(args.out, raw, env, costs, rows, args)
+    print("contact models ...", flush=True)
+    models = contact_models(max(5, args.repeats))
+    with tempfile.TemporaryDirectory() as tmp:
+        collect = collect_fast(args.probes, args.repeats, Path(tmp))
+    write_report(args.out, raw, env, costs, rows, args,
+                 contact_report(models, collect, args.probes))
     print(f"wrote {args.out}")
