@@ -110,9 +110,10 @@ def gac_section() -> list[str]:
 
 
 # A control for the GP cross-test: reference physics read through a sensor with noise far
-# below any real F/T sensor's resolution (0.1 mN, 1 µN·m per sample; the window mean divides it
-# by about 6), to show how much of the cross-test is the GP's sensitivity to Fz, Fx, Fy and Mz,
-# whose spread over the sweep is only 2e-6 N, 1e-3 N and 1e-5 N·m and which it standardises.
+# below any real F/T sensor's resolution (0.1 mN, 1 µN·m per sample). Trained on it, the GP does
+# as well on clean reference data as the reference's own GP: the noise swamps the tiny spread of
+# Fz, Fx, Fy and Mz over the dataset (2e-6 N, 1e-3 N, 1e-5 N·m) that the GP standardises, which
+# is where the fast model's data differ most from the reference's (see the last line).
 GP_SOURCES = {"reference": {}, "fast": {"model": "fast"},
               "reference + 0.1 mN sensor noise": {"force_noise_std_n": 1e-4,
                                                    "torque_noise_std_nm": 1e-6}}

@@ -125,16 +125,25 @@ def contact_models(repeats: int, probes: int = 40, steps: int = 5000) -> dict[st
 
 
 def collect_fast(probes: int, repeats: int, tmp: Path) -> dict[str, float]:
-    """`pih collect --n N --workers 2 --set model=fast`, wall time of the whole command."""
+    """`pih collect --n N --workers 2 --set model=fast`, wall time of the whole command, with
+    the same command for the reference model run right after it in each repeat (ratio per
+    repeat: the 2 workers compete with whatever else runs on the machine)."""
     pih = [sys.executable, "-c", "from cli import app; app()"]
-    walls, peaks = [], []
+    walls: dict[str, list[float]] = {"fast": [], "reference": []}
+    peaks = []
     for r in range(repeats):
-        wall, peak = _timed_subprocess(pih + ["collect", "--out", str(tmp / f"fast_{r}.npz"),
-                                              "--n", str(probes), "--workers", "2",
-                                              "--set", "model=fast", "--overwrite"])
-        walls.append(wall)
-        peaks.append(peak)
-    return {"wall_s": statistics.median(walls), "probes_per_s": probes / statistics.median(walls),
+        for model in walls:
+            wall, peak = _timed_subprocess(pih + ["collect", "--out",
+                                                  str(tmp / f"{model}_{r}.npz"), "--n",
+                                                  str(probes), "--workers", "2", "--set",
+                                                  f"model={model}", "--overwrite"])
+            walls[model].append(wall)
+            peaks.append(peak)
+    return {"wall_s": statistics.median(walls["fast"]),
+            "probes_per_s": probes / statistics.median(walls["fast"]),
+            "reference_wall_s": statistics.median(walls["reference"]),
+            "ratio": statistics.median(r / f for f, r in zip(walls["fast"], walls["reference"],
+                                                             strict=True)),
             "peak_rss_mb": max(peaks), "repeats": repeats}
 
 
@@ -172,7 +181,9 @@ def contact_report(models: dict, collect: dict | None, probes: int) -> list[str]
         lines += [f"`pih collect --n {probes} --workers 2 --set model=fast`: "
                   f"{collect['wall_s']:.1f} s wall (median of {collect['repeats']}), "
                   f"{collect['probes_per_s']:.1f} probes/s, peak RSS "
-                  f"{collect['peak_rss_mb']:.0f} MB (target < 30 s).", ""]
+                  f"{collect['peak_rss_mb']:.0f} MB (target < 30 s); the same command with "
+                  f"`model=reference` right after it: {collect['reference_wall_s']:.1f} s, "
+                  f"ratio {collect['ratio']:.2f}x.", ""]
     return lines
 
 

@@ -91,8 +91,9 @@ def build_mjcf(config: PegInHoleConfig) -> str:
         meshes.append(f'<mesh name="wall{i}" vertex="{verts}"/>')
         wall_geoms.append(f'<geom name="wall{i}" type="mesh" mesh="wall{i}" '
                           f'class="hole"{collides}/>')
-    if ct.model == "fast":
-        wall_geoms += _fast_hole_geoms(config)
+    if ct.model == "fast":  # drawn wedges in a child body: out of the broad phase (+15 % free)
+        wall_geoms = (['<body name="hole_visual">'] + wall_geoms + ["</body>"]
+                      + _fast_hole_geoms(config))
     floor_half = g.surface_outer_radius_m
     friction = f"{g.friction:.6g} 0.005 0.0001"
     solref = f"{ct.solref_timeconst_s:.6g} {ct.solref_dampratio:.6g}"
