@@ -152,8 +152,10 @@ def contact_report(models: dict, collect: dict | None, probes: int) -> list[str]
     lines = [
         "## Contact models side by side (`contact.model`)",
         "",
-        "Same 40 offsets through env.reset + env.step, the models interleaved in every repeat; "
-        "raw limits as above, per model.",
+        "Same 40 offsets through env.reset + env.step, the models interleaved in every repeat. "
+        "Raw limits per model as in `raw_step_rate`: mj_step(nstep) in C resting on the rim at "
+        "(4, 0) mm and in free space, weighted by one probe's share of contact steps (a fixed "
+        "resting pose, so the env can land above 100 % when the sweep averages fewer contacts).",
         "",
         "| quantity | reference | fast | target |",
         "|---|---|---|---|",
