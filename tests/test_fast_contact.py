@@ -6,8 +6,9 @@ see `peg_env/scene.py`). Bounds are the issue's: quasi-static Fz within 1 %, Mx 
 5 % of the reference sweep's range, capture radius within 0.02 mm, penetration < 0.1 mm, the GAC
 closed form within 3 %, identical insertion outcomes. Measured on 40 of the 200 fixed offsets
 (the full sweep, capture radii in more directions and a GP cross-test are in
-`benchmarks/contact_equivalence.py` -> results/CONTACT_EQUIVALENCE.md): worst moment errors
-0.65 of the bound, Fz 1e-6, capture radii within 6 µm.
+`benchmarks/contact_equivalence.py` -> results/CONTACT_EQUIVALENCE.md). Measured on these 40:
+worst moment errors 2.3 % and 2.4 % of the range (bound 5 %), Fz 7e-7, penetration 4.7e-8 m;
+capture radii within 6 µm of the reference's.
 """
 
 from __future__ import annotations
