@@ -35,6 +35,7 @@ contact:
   margin_m: 0.0  # [m] contact detection margin; >= 0
   ccd_tolerance: 1.0e-10  # [m] convex collider tolerance (1e-6 gave bogus deep contacts); > 0
   ccd_iterations: 200  # [count] convex collider iteration cap; >= 1
+  model: reference  # [choice] contact geometry: 'reference' (the wedge meshes themselves) or 'fast' (capsule spokes and bore boxes, measured equivalent on a flat rim: results/CONTACT_EQUIVALENCE.md); one of ('reference', 'fast')
 sensor:
   force_noise_std_n: 0.0  # [N] Gaussian noise per force component; >= 0
   torque_noise_std_nm: 0.0  # [N·m] Gaussian noise per torque component; >= 0

@@ -51,6 +51,7 @@ def key(default: Any, unit: str, doc: str, **check: Any) -> Any:
 
 
 APPROACH_MODES = ("dmp", "hover")
+CONTACT_MODELS = ("reference", "fast")
 STOP_RULES = ("converged", "contact_time")
 
 
@@ -133,6 +134,9 @@ class ContactConfig:
     ccd_tolerance: float = key(1e-10, "m", "convex collider tolerance "
                                "(1e-6 gave bogus deep contacts)", gt=0)
     ccd_iterations: int = key(200, "count", "convex collider iteration cap", ge=1)
+    model: str = key("reference", "choice", "contact geometry: 'reference' (the wedge meshes "
+                     "themselves) or 'fast' (capsule spokes and bore boxes, measured equivalent "
+                     "on a flat rim: results/CONTACT_EQUIVALENCE.md)", one_of=CONTACT_MODELS)
 
 
 @dataclass(frozen=True)
@@ -312,11 +316,12 @@ VARIANT_KEYS = (
     + [("wrist", "pose_repeatability_m")]
     + [("variation", f.name) for f in fields(VariationConfig)])
 
-# Keys of the probe stop rules and the transient observation (issue 14): neutral at their
-# defaults, which reproduce the converged probe; see `config_hash`.
+# Keys of the probe stop rules, the transient observation (issue 14) and the contact model
+# (issue 10): neutral at their defaults, which reproduce the converged probe on the reference
+# contact; see `config_hash`.
 LATER_KEYS = ([("probe", k) for k in ("stop_rule", "contact_time_s", "contact_window_s",
                                       "transient_segments")]
-              + [("episode", "observe_transient")])
+              + [("episode", "observe_transient")] + [("contact", "model")])
 
 # Named presets (`build_config("tilted")`): YAML files shipped inside the package; configs/
 # links to them.
@@ -502,6 +507,8 @@ def _check_relations(c: PegInHoleConfig) -> None:
     dmin, dmax, width = ct.solimp
     _require(0 < dmin <= dmax < 1 and width > 0, "contact.solimp", ct.solimp,
              "0 < dmin <= dmax < 1 and width > 0")
+    _require(ct.model == "reference" or g.chamfer_m == 0, "contact.model", ct.model,
+             "'reference' with a chamfer (the fast model's spokes and bore boxes have none)")
     _require(s.lowpass_cutoff_hz < 0.5 * w.control_rate_hz, "sensor.lowpass_cutoff_hz",
              s.lowpass_cutoff_hz, "in [0, control_rate_hz / 2) (0 disables the filter)")
     _require(p.convergence_window_s >= 5 * w.control_dt_s, "probe.convergence_window_s",
