@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from learners.analytic import AnalyticPolicy, OverlapGeometry, support_lever_m
+from learners.evaluate import run_episode
 from peg_env.diagnostics import run_probe
 from peg_env.env import PegInHoleEnv
 
@@ -45,12 +46,6 @@ def test_direction_from_the_simulated_moments_is_the_offset_direction(offset) ->
 
 
 def test_analytic_policy_inserts_on_the_nominal_task() -> None:
-    env = PegInHoleEnv(mode="hover")
-    policy = AnalyticPolicy()
-    obs, info = env.reset(seed=0, options={"offset": (0.005, -0.004)})
-    policy.reset()
-    done = False
-    while not done:
-        obs, _, terminated, truncated, info = env.step(policy.act(obs, info))
-        done = terminated or truncated
-    assert info["inserted"] and info["probes"] <= 5
+    record = run_episode(PegInHoleEnv(mode="hover"), AnalyticPolicy(), "known-location", 0, 0,
+                         {"offset": (0.005, -0.004)})
+    assert record.success and record.probes <= 5

@@ -117,3 +117,10 @@ def test_fast_gac_converged_force_matches_closed_form(v: float, gamma: float,
     result = run_probe(env, (0.004, 0.0))
     assert result.converged and not result.inserted
     assert result.wrench[2] == pytest.approx(v * (1 - gamma) / k_a, rel=0.03)
+
+
+def test_fast_model_refuses_a_chamfer() -> None:
+    from peg_env.config import ConfigError, build_config
+
+    with pytest.raises(ConfigError, match="contact.model = 'fast' is invalid"):
+        build_config(model="fast", chamfer_m=0.0005)

@@ -11,6 +11,7 @@ from learners.evaluate import (
     ProtocolConfig,
     evaluate,
     protocol_episodes,
+    run_episode,
     summarize,
     wilson_interval,
 )
@@ -64,14 +65,9 @@ def test_step_policies_run_an_episode_end_to_end(name: str, tiny_model: Misalign
 
 def test_gp_policies_insert_from_a_correctable_offset(tiny_model: MisalignmentModel) -> None:
     for policy in (GPSignPolicy(tiny_model), GPRegressionPolicy(tiny_model)):
-        env = _hover_env()
-        obs, info = env.reset(seed=0, options={"offset": (0.005, -0.004)})
-        policy.reset()
-        done = False
-        while not done:
-            obs, _, terminated, truncated, info = env.step(policy.act(obs, info))
-            done = terminated or truncated
-        assert info["inserted"], (policy.name, info)
+        record = run_episode(_hover_env(), policy, "known-location", 0, 0,
+                             {"offset": (0.005, -0.004)})
+        assert record.success, record
 
 
 def test_spiral_search_finds_a_nearby_hole() -> None:
