@@ -141,6 +141,7 @@ class Prober:
         self.bore_tolerance_m = config.geometry.radial_clearance_m + 1e-4
         self.commanded = np.zeros(6)
         self.descent: GeneralizedAccommodationController | StiffnessFollower | None = None
+        self.pose_error_xy = np.zeros(2)  # m, the last lateral move's repeatability error
         # First contact, for the contact-time stop rule and the transient summary: |Fz| above
         # the convergence test's contact force, or 5 noise standard deviations if larger, so
         # that sensor noise in free space is not taken for a touch.
@@ -202,7 +203,7 @@ class Prober:
         start = self.commanded.copy()
         repeatability = self.config.wrist.pose_repeatability_m
         if repeatability > 0 and np.any(target[:2] != start[:2]):
-            previous = getattr(self, "pose_error_xy", np.zeros(2))
+            previous = self.pose_error_xy
             self.pose_error_xy = rng.normal(0.0, repeatability / 3.0, 2)
             target = target.copy()
             target[:2] += self.pose_error_xy - previous
