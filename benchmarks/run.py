@@ -25,7 +25,7 @@ import numpy as np
 from peg_env.atomic_io import write_text_atomic
 
 ROOT = Path(__file__).resolve().parents[1]  # where `cli` imports from, for the subprocesses
-SECTIONS = ("raw", "env", "collect", "evaluate", "soak")
+SECTIONS = ("raw", "env", "collect", "evaluate", "soak", "contact")
 PIH = [sys.executable, "-c", "from cli import app; app()"]
 
 
@@ -43,14 +43,14 @@ def _nstep_rate(m: mujoco.MjModel, d: mujoco.MjData, repeats: int, steps: int) -
     return statistics.median(rates)
 
 
-def raw_step_rate(repeats: int, steps: int = 5000) -> dict[str, float]:
+def raw_step_rate(repeats: int, steps: int = 5000, model: str = "reference") -> dict[str, float]:
     """mj_step in C (nstep), no Python in the loop: with the peg resting on the rim, and in
     free space at the hover pose. A probe spends part of its steps descending out of contact,
     so the limit for one probe weights the two rates by its own share of contact ticks."""
     from peg_env.diagnostics import run_probe
     from peg_env.env import PegInHoleEnv
 
-    env = PegInHoleEnv(mode="hover")
+    env = PegInHoleEnv(mode="hover", model=model)
     m, d = env.physics.model, env.physics.data
     env.reset(seed=0, options={"offset": (0.004, 0.0)})
     free = _nstep_rate(m, d, repeats, steps // 5)
@@ -104,6 +104,112 @@ def _run(args: list[str]) -> str:
 _PEAK_RSS = ("import resource, subprocess, sys; "
              "rc = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL).returncode; "
              "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss); sys.exit(rc)")
+
+
+def contact_models(repeats: int, probes: int = 40, steps: int = 5000) -> dict[str, dict]:
+    """Reference against fast contact model, side by side: probes through env.reset + env.step
+    on the same offsets, the two models interleaved in each repeat (so machine load hits both
+    alike) and the ratio taken per repeat; then each model's raw mj_step limit. Rates are
+    wall-clock; the CPU-time rates of this process are given too (less sensitive to other
+    jobs on a shared machine)."""
+    from peg_env.env import PegInHoleEnv
+
+    models = ("reference", "fast")
+    envs = {m: PegInHoleEnv(mode="hover", model=m) for m in models}
+    offsets = np.random.default_rng(0).uniform(-0.01, 0.01, size=(probes, 2))
+    wall: dict[str, list[float]] = {m: [] for m in models}
+    cpu: dict[str, list[float]] = {m: [] for m in models}
+    steps_done: dict[str, list[float]] = {m: [] for m in models}
+    for _ in range(repeats):
+        for m in models:
+            env, sim = envs[m], 0.0
+            start, start_cpu = time.perf_counter(), time.process_time()
+            for off in offsets:
+                env.reset(seed=0, options={"offset": off})
+                _, _, _, _, info = env.step([0.0, 0.0])
+                sim += info["sim_time"]
+            elapsed = time.perf_counter() - start
+            wall[m].append(probes / elapsed)
+            cpu[m].append(probes / (time.process_time() - start_cpu))
+            steps_done[m].append(sim / env.config.wrist.timestep_s / elapsed)
+    out: dict[str, dict] = {}
+    for m in models:
+        raw = raw_step_rate(max(5, repeats), steps, model=m)
+        env_steps = statistics.median(steps_done[m])
+        out[m] = {"probes_per_s": statistics.median(wall[m]),
+                  "cpu_probes_per_s": statistics.median(cpu[m]), "env_steps_per_s": env_steps,
+                  "raw": raw, "env_share_of_limit": env_steps / raw["limit_steps_per_s"]}
+    out["ratio"] = {"wall": statistics.median(f / r for f, r in zip(wall["fast"],
+                                                                      wall["reference"],
+                                                                      strict=True)),
+                    "cpu": statistics.median(f / r for f, r in zip(cpu["fast"], cpu["reference"],
+                                                                     strict=True))}
+    return out
+
+
+def collect_fast(probes: int, repeats: int, tmp: Path) -> dict[str, float]:
+    """`pih collect --n N --workers 2 --set model=fast`, wall time of the whole command, with
+    the same command for the reference model run right after it in each repeat (ratio per
+    repeat: the 2 workers compete with whatever else runs on the machine)."""
+    pih = PIH
+    walls: dict[str, list[float]] = {"fast": [], "reference": []}
+    peaks = []
+    for r in range(repeats):
+        for model in walls:
+            wall, peak = _timed_subprocess(pih + ["collect", "--out",
+                                                  str(tmp / f"{model}_{r}.npz"), "--n",
+                                                  str(probes), "--workers", "2", "--set",
+                                                  f"model={model}", "--overwrite"])
+            walls[model].append(wall)
+            peaks.append(peak)
+    return {"wall_s": statistics.median(walls["fast"]),
+            "probes_per_s": probes / statistics.median(walls["fast"]),
+            "reference_wall_s": statistics.median(walls["reference"]),
+            "ratio": statistics.median(r / f for f, r in zip(walls["fast"], walls["reference"],
+                                                             strict=True)),
+            "peak_rss_mb": max(peaks), "repeats": repeats}
+
+
+def contact_report(models: dict, collect: dict | None, probes: int) -> list[str]:
+    ref, fast, ratio = models["reference"], models["fast"], models["ratio"]
+    lines = [
+        "## Contact models side by side (`contact.model`)",
+        "",
+        "Same 40 offsets through env.reset + env.step, the models interleaved in every repeat. "
+        "Raw limits per model as in `raw_step_rate`: mj_step(nstep) in C resting on the rim at "
+        "(4, 0) mm and in free space, weighted by one probe's share of contact steps (a fixed "
+        "resting pose, so the env can land above 100 % when the sweep averages fewer contacts).",
+        "",
+        "| quantity | reference | fast | target |",
+        "|---|---|---|---|",
+        f"| env.reset + env.step probes/s (wall) | {ref['probes_per_s']:.2f} | "
+        f"{fast['probes_per_s']:.2f} | |",
+        f"| ratio fast / reference (median of per-repeat ratios, wall) | | "
+        f"{ratio['wall']:.2f}x | ≥ 2.5x |",
+        f"| the same in process CPU time | {ref['cpu_probes_per_s']:.2f} | "
+        f"{fast['cpu_probes_per_s']:.2f} ({ratio['cpu']:.2f}x) | |",
+    ]
+    for label, key, fmt in (("raw `mj_step` rate in contact (nstep in C)", "steps_per_s", ".0f"),
+                            ("peg contacts at rest on the rim", "contacts", "d"),
+                            ("raw `mj_step` rate in free space", "free_steps_per_s", ".0f"),
+                            ("limit for one probe's mix of steps", "limit_steps_per_s", ".0f"),
+                            ("ideal probes/s (limit)", "ideal_probes_per_s", ".2f")):
+        lines.append(f"| {label} | {ref['raw'][key]:{fmt}} | {fast['raw'][key]:{fmt}} | |")
+    lines += [
+        f"| env physics steps/s | {ref['env_steps_per_s']:.0f} | {fast['env_steps_per_s']:.0f} "
+        "| |",
+        f"| env / raw limit of its model | {ref['env_share_of_limit']:.0%} | "
+        f"{fast['env_share_of_limit']:.0%} | ≥ 85 % |",
+        "",
+    ]
+    if collect is not None:
+        lines += [f"`pih collect --n {probes} --workers 2 --set model=fast`: "
+                  f"{collect['wall_s']:.1f} s wall (median of {collect['repeats']}), "
+                  f"{collect['probes_per_s']:.1f} probes/s, peak RSS "
+                  f"{collect['peak_rss_mb']:.0f} MB (target < 30 s); the same command with "
+                  f"`model=reference` right after it: {collect['reference_wall_s']:.1f} s, "
+                  f"ratio {collect['ratio']:.2f}x.", ""]
+    return lines
 
 
 def _timed_subprocess(args: list[str]) -> tuple[float, float]:
@@ -162,11 +268,11 @@ def evaluation(episodes: int, workers: int, probes: int, tmp: Path) -> dict[str,
             "probes": sum(e["probes"] for e in report["episodes"]), "model_probes": probes}
 
 
-def soak(probes: int, report_every: int) -> list[dict[str, float]]:
-    """Many probes on one env: throughput and memory per block of probes."""
+def soak(probes: int, report_every: int, model: str = "reference") -> list[dict[str, float]]:
+    """Many probes on one env (contact model `model`): throughput and memory per block."""
     from peg_env.env import PegInHoleEnv
 
-    env = PegInHoleEnv(mode="hover")
+    env = PegInHoleEnv(mode="hover", model=model)
     rng = np.random.default_rng(1)
     rows = []
     start = time.perf_counter()
@@ -184,12 +290,13 @@ def soak(probes: int, report_every: int) -> list[dict[str, float]]:
 def _command(args: argparse.Namespace) -> str:
     only = f" --only {','.join(args.only)}" if list(args.only) != list(SECTIONS) else ""
     return (f"python -m benchmarks --repeats {args.repeats} --probes {args.probes} "
-            f"--soak {args.soak} --eval-episodes {args.eval_episodes}{only}")
+            f"--soak {args.soak} --soak-model {args.soak_model} "
+            f"--eval-episodes {args.eval_episodes}{only}")
 
 
 def write_report(path: Path, raw: dict | None, env: dict | None, costs: dict | None,
                  evaluated: dict | None, soak_rows: list | None,
-                 args: argparse.Namespace) -> None:
+                 args: argparse.Namespace, contact_lines: list[str] | None = None) -> None:
     lines = [
         "# Benchmarks",
         "",
@@ -245,7 +352,8 @@ def write_report(path: Path, raw: dict | None, env: dict | None, costs: dict | N
             f"| peak RSS MB (largest process) | {e['peak_rss_mb']:.0f} |",
         ]
     if soak_rows is not None:
-        lines += ["", f"## Soak ({args.soak} probes on one env)", "",
+        lines += ["", f"## Soak ({args.soak} probes on one env, contact model "
+                      f"{args.soak_model})", "",
                   "| probes done | probes/s in block | RSS MB |", "|---|---|---|"]
         lines += [f"| {r['probes']} | {r['probes_per_s']:.2f} | {r['rss_mb']:.1f} |"
                   for r in soak_rows]
@@ -254,6 +362,8 @@ def write_report(path: Path, raw: dict | None, env: dict | None, costs: dict | N
             growth = soak_rows[-1]["rss_mb"] - soak_rows[0]["rss_mb"]
             lines += ["", f"Throughput spread over the soak: {min(rates):.2f}–{max(rates):.2f} "
                           f"probes/s; RSS change first to last block: {growth:+.1f} MB."]
+    if contact_lines:
+        lines += [""] + contact_lines
     write_text_atomic(path, "\n".join(lines) + "\n")
 
 
@@ -277,6 +387,8 @@ def main(argv: list[str] | None = None) -> Path:
                         help="worker processes of the parallel evaluation")
     parser.add_argument("--only", type=_sections, default=list(SECTIONS),
                         help=f"comma-separated sections to run, of {','.join(SECTIONS)}")
+    parser.add_argument("--soak-model", choices=("reference", "fast"), default="reference",
+                        help="contact model of the soak")
     parser.add_argument("--out", type=Path, default=Path("results") / "BENCHMARKS.md",
                         help="report file (default: results/BENCHMARKS.md here)")
     args = parser.parse_args(argv)
@@ -288,7 +400,7 @@ def main(argv: list[str] | None = None) -> Path:
             parser.error(f"--{name.replace('_', '-')} must be >= 10")
     if args.out.exists() and args.out.is_dir():
         parser.error(f"--out {args.out} is a folder; give a file path")
-    raw = env = costs = evaluated = rows = None
+    raw = env = costs = evaluated = rows = contact = None
     if "raw" in args.only:
         print("raw step rate ...", flush=True)
         raw = raw_step_rate(max(5, args.repeats))
@@ -310,7 +422,16 @@ def main(argv: list[str] | None = None) -> Path:
             print(evaluated, flush=True)
     if "soak" in args.only:
         print("soak ...", flush=True)
-        rows = soak(args.soak, max(1, args.soak // 10))
-    write_report(args.out, raw, env, costs, evaluated, rows, args)
+        rows = soak(args.soak, max(1, args.soak // 10), args.soak_model)
+    if "contact" in args.only:
+        print("contact models side by side ...", flush=True)
+        models = contact_models(max(5, args.repeats))
+        print(models, flush=True)
+        with tempfile.TemporaryDirectory() as tmp:
+            print("collect with both contact models ...", flush=True)
+            fast_collect = collect_fast(args.probes, args.repeats, Path(tmp))
+        print(fast_collect, flush=True)
+        contact = contact_report(models, fast_collect, args.probes)
+    write_report(args.out, raw, env, costs, evaluated, rows, args, contact)
     print(f"wrote {args.out}")
     return args.out
