@@ -25,7 +25,7 @@ import numpy as np
 from peg_env.atomic_io import write_text_atomic
 
 ROOT = Path(__file__).resolve().parents[1]  # where `cli` imports from, for the subprocesses
-SECTIONS = ("raw", "env", "collect", "evaluate", "soak", "contact")
+SECTIONS = ("raw", "env", "collect", "evaluate", "transient", "soak", "contact")
 PIH = [sys.executable, "-c", "from cli import app; app()"]
 
 
@@ -268,6 +268,33 @@ def evaluation(episodes: int, workers: int, probes: int, tmp: Path) -> dict[str,
             "probes": sum(e["probes"] for e in report["episodes"]), "model_probes": probes}
 
 
+def transient_pair(episodes: int, probes: int, contact_time_s: float, tmp: Path
+                   ) -> dict[str, dict[str, float]]:
+    """gp-regression (converged probes) against gp-transient (probes stopped `contact_time_s`
+    after first contact) on the same known-location episodes, one process each, in the same
+    run: wall episodes/s and simulated time per insertion. Each model is trained on `probes`
+    probes collected with its own stop rule (untimed)."""
+    rules = {"gp-regression": [], "gp-transient": ["--set", "stop_rule=contact_time", "--set",
+                                                   f"contact_time_s={contact_time_s:g}"]}
+    out: dict[str, dict[str, float]] = {}
+    for policy, sets in rules.items():
+        data, model = tmp / f"transient_{policy}.npz", tmp / f"transient_{policy}_model.npz"
+        _run(PIH + ["collect", "--out", str(data), "--n", str(probes), "--workers", "2",
+                    "--overwrite", *sets])
+        _run(PIH + ["train", "--data", str(data), "--out", str(model)])
+        results = tmp / f"transient_eval_{policy}"
+        start = time.perf_counter()
+        _run(PIH + ["evaluate", "--policy", policy, "--episodes", str(episodes), "--workers",
+                    "1", "--model", str(model), "--results", str(results), *sets])
+        wall = time.perf_counter() - start
+        summary = json.loads((results / f"eval_known-location_{policy}.json").read_text(
+            encoding="utf-8"))["summaries"][0]
+        out[policy] = {"wall_s": wall, "episodes_per_s": episodes / wall,
+                       "successes": summary["successes"], "episodes": episodes,
+                       "sim_time_s": summary["time_to_insertion_s"]["mean"] or float("nan")}
+    return out
+
+
 def soak(probes: int, report_every: int, model: str = "reference") -> list[dict[str, float]]:
     """Many probes on one env (contact model `model`): throughput and memory per block."""
     from peg_env.env import PegInHoleEnv
@@ -291,12 +318,14 @@ def _command(args: argparse.Namespace) -> str:
     only = f" --only {','.join(args.only)}" if list(args.only) != list(SECTIONS) else ""
     return (f"python -m benchmarks --repeats {args.repeats} --probes {args.probes} "
             f"--soak {args.soak} --soak-model {args.soak_model} "
-            f"--eval-episodes {args.eval_episodes}{only}")
+            f"--eval-episodes {args.eval_episodes} "
+            f"--transient-episodes {args.transient_episodes}{only}")
 
 
 def write_report(path: Path, raw: dict | None, env: dict | None, costs: dict | None,
                  evaluated: dict | None, soak_rows: list | None,
-                 args: argparse.Namespace, contact_lines: list[str] | None = None) -> None:
+                 args: argparse.Namespace, contact_lines: list[str] | None = None,
+                 transient: dict | None = None) -> None:
     lines = [
         "# Benchmarks",
         "",
@@ -351,6 +380,20 @@ def write_report(path: Path, raw: dict | None, env: dict | None, costs: dict | N
             f"{e['probes_mean']:.2f} probes per success |",
             f"| peak RSS MB (largest process) | {e['peak_rss_mb']:.0f} |",
         ]
+    if transient is not None:
+        lines += ["", "## Early-stopped probes: episodes/s of gp-regression and gp-transient", "",
+                  "Same known-location episodes, one `pih evaluate --workers 1` command each "
+                  "(wall time of the whole command); gp-transient stops its probes "
+                  "50 ms after first contact (the contact time `pih reproduce` chose, "
+                  "results/TRANSIENT.md); each model trained on probes of its own stop rule.", "",
+                  "| policy | episodes/s (wall) | success | simulated time to insertion s |",
+                  "|---|---|---|---|"]
+        for policy, t in transient.items():
+            lines.append(f"| {policy} | {t['episodes_per_s']:.2f} | "
+                         f"{t['successes']}/{t['episodes']} | {t['sim_time_s']:.2f} |")
+        ratio = transient["gp-transient"]["episodes_per_s"] / transient["gp-regression"][
+            "episodes_per_s"]
+        lines += ["", f"gp-transient runs {ratio:.2f}× as many episodes per second."]
     if soak_rows is not None:
         lines += ["", f"## Soak ({args.soak} probes on one env, contact model "
                       f"{args.soak_model})", "",
@@ -387,6 +430,8 @@ def main(argv: list[str] | None = None) -> Path:
                         help="worker processes of the parallel evaluation")
     parser.add_argument("--only", type=_sections, default=list(SECTIONS),
                         help=f"comma-separated sections to run, of {','.join(SECTIONS)}")
+    parser.add_argument("--transient-episodes", type=int, default=200,
+                        help="episodes per policy of the gp-regression/gp-transient comparison")
     parser.add_argument("--soak-model", choices=("reference", "fast"), default="reference",
                         help="contact model of the soak")
     parser.add_argument("--out", type=Path, default=Path("results") / "BENCHMARKS.md",
@@ -395,12 +440,12 @@ def main(argv: list[str] | None = None) -> Path:
     for name in ("repeats", "eval_workers"):
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be >= 1")
-    for name in ("probes", "soak", "eval_episodes"):
+    for name in ("probes", "soak", "eval_episodes", "transient_episodes"):
         if getattr(args, name) < 10:
             parser.error(f"--{name.replace('_', '-')} must be >= 10")
     if args.out.exists() and args.out.is_dir():
         parser.error(f"--out {args.out} is a folder; give a file path")
-    raw = env = costs = evaluated = rows = contact = None
+    raw = env = costs = evaluated = rows = contact = transient = None
     if "raw" in args.only:
         print("raw step rate ...", flush=True)
         raw = raw_step_rate(max(5, args.repeats))
@@ -420,6 +465,12 @@ def main(argv: list[str] | None = None) -> Path:
             evaluated = evaluation(args.eval_episodes, args.eval_workers, args.probes,
                                    Path(tmp))
             print(evaluated, flush=True)
+    if "transient" in args.only:
+        print("gp-regression against gp-transient ...", flush=True)
+        with tempfile.TemporaryDirectory() as tmp:
+            transient = transient_pair(args.transient_episodes, min(args.probes, 600), 0.05,
+                                       Path(tmp))
+        print(transient, flush=True)
     if "soak" in args.only:
         print("soak ...", flush=True)
         rows = soak(args.soak, max(1, args.soak // 10), args.soak_model)
@@ -432,6 +483,6 @@ def main(argv: list[str] | None = None) -> Path:
             fast_collect = collect_fast(args.probes, args.repeats, Path(tmp))
         print(fast_collect, flush=True)
         contact = contact_report(models, fast_collect, args.probes)
-    write_report(args.out, raw, env, costs, evaluated, rows, args, contact)
+    write_report(args.out, raw, env, costs, evaluated, rows, args, contact, transient)
     print(f"wrote {args.out}")
     return args.out
