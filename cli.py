@@ -378,6 +378,63 @@ def reproduce(
 
 
 @app.command()
+def variants(
+    episodes: Annotated[int, typer.Option(
+        min=1, help="Known-location episodes per cell (policy x variant).")] = 200,
+    slow_episodes: Annotated[int | None, typer.Option(
+        min=1, help="Episodes per cell for lfd and spiral (default: --episodes).")] = None,
+    probes: Annotated[int, typer.Option(
+        min=20, help="Probes of each training set (nominal and randomized).")] = 1200,
+    variant: Annotated[list[str] | None, typer.Option(
+        help="Only these variants (repeatable; default: all, see `configs/`).")] = None,
+    results: Annotated[Path, typer.Option(help="Folder for VARIANTS.md and the figure.")]
+    = Path("results"),
+    work: Annotated[Path, typer.Option(help="Folder for datasets, models and cell files.")]
+    = Path("runs/variants"),
+    seed: Annotated[int, typer.Option(help="Seed of the training sets and episodes.")] = 0,
+    workers: Annotated[int | None, typer.Option(
+        min=1, help="Worker processes (default: all cores); the table does not depend on it.")]
+    = None,
+    resume: Annotated[bool, typer.Option(
+        help="Reuse finished training sets and cells in WORK.")] = False,
+) -> None:
+    """Every policy on every task variant: lfd, analytic, spiral, and gp-sign / gp-regression
+    trained on nominal and on randomized probes. Writes VARIANTS.md (successes with Wilson
+    intervals), variants.json and fig_variants.png into RESULTS."""
+    from tqdm import tqdm
+
+    from learners.collect import DatasetError
+    from learners.stages import Stages
+    from learners.variants import VARIANTS, run_variant_table
+
+    chosen = tuple(variant or VARIANTS)
+    unknown = sorted(set(chosen) - set(VARIANTS))
+    if unknown:
+        raise typer.BadParameter(f"unknown variants {unknown}; expected some of {VARIANTS}")
+    bars: dict[str, Any] = {}
+
+    def progress(name: str, done: int, total: int) -> None:
+        if name not in bars:
+            bars[name] = tqdm(total=total, desc=name[:40], leave=False)
+        bars[name].update(done - bars[name].n)
+
+    stages = Stages(typer.echo, progress)
+    try:
+        table = run_variant_table(results, work, episodes, slow_episodes, probes, seed, workers,
+                                  resume, chosen, stages, stages.per_policy)
+    except DatasetError as exc:
+        raise typer.BadParameter(str(exc)) from exc
+    except KeyboardInterrupt:
+        typer.echo("interrupted; rerun with --resume to keep the finished cells", err=True)
+        raise typer.Exit(130) from None
+    finally:
+        for bar in bars.values():
+            bar.close()
+    typer.echo(f"wrote {results / 'VARIANTS.md'}; discriminating variants: "
+               f"{', '.join(table['discriminating']) or 'none'}")
+
+
+@app.command()
 def bench(
     repeats: Annotated[int, typer.Option(min=1, help="Runs per figure (medians).")] = 3,
     probes: Annotated[int, typer.Option(min=10, help="Probes for collect/train.")] = 1200,

@@ -150,3 +150,28 @@ def plot_accuracy_vs_contact_time(study: dict, converged_time_s: dict[str, float
                  f"{study['n_splits']} splits of {study['subset']} probes")
     fig.tight_layout()
     return _save(fig, path)
+
+
+def plot_variants(cells: dict, columns: list[str], path: str | Path) -> Path:
+    """Success rate per policy on every task variant, with Wilson 95 % intervals."""
+    from .variants import success_matrix
+
+    rates, bounds = success_matrix(cells, columns)
+    variants = list(cells)
+    fig, ax = plt.subplots(figsize=(13, 5.5))
+    width = 0.8 / len(columns)
+    x = np.arange(len(variants))
+    for j, column in enumerate(columns):
+        pos = x - 0.4 + (j + 0.5) * width
+        err = np.abs(bounds[:, j, :].T - rates[:, j])
+        ax.bar(pos, rates[:, j], width, label=column)
+        ax.errorbar(pos, rates[:, j], yerr=err, fmt="none", ecolor="k", elinewidth=0.8,
+                    capsize=1.5)
+    ax.set_xticks(x, variants, rotation=30, ha="right")
+    ax.set_ylabel("success rate (Wilson 95 %)")
+    ax.set_ylim(0, 1.05)
+    ax.axhline(0.975, color="grey", ls=":", lw=0.8, label="97.5 %")
+    ax.legend(fontsize=7, ncol=4, loc="lower left")
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    return _save(fig, path)

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import platform
-import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -28,6 +27,7 @@ from .analysis import dmp_figure, gac_figure, rmse_vs_misalignment, wrench_sweep
 from .collect import collect_once, uniform_plan
 from .evaluate import ProtocolConfig, evaluate_policies, markdown_table
 from .gp import MisalignmentModel
+from .stages import Stages
 from .train import save_trained, train_model
 from .transient import TransientSizes, run_transient_experiment
 
@@ -74,24 +74,8 @@ def reproduce(results: Path, work: Path, sizes: ReproduceSizes, seed: int = 0,
     config = config or build_config()
     numbers: dict[str, Any] = {"seed": seed, "sizes": asdict(sizes), "command": command,
                                "config_hash": config.config_hash(), "config": config.to_dict()}
-    started = time.perf_counter()
-
-    def stage(name: str) -> Callable[[int, int], None] | None:
-        log(f"[{time.perf_counter() - started:6.0f} s] {name}")
-        return (lambda done, total: progress(name, done, total)) if progress else None
-
-    def evaluation_stages(label: str) -> Callable[[str, int, int], None]:
-        """A stage per policy of an evaluation, its bar in episodes."""
-        bars: dict[str, Callable[[int, int], None] | None] = {}
-
-        def report(policy: str, done: int, total: int) -> None:
-            if done == 0:
-                bars[policy] = stage(label.format(policy=policy, episodes=total))
-                return
-            bar = bars.get(policy)
-            if bar:
-                bar(done, total)
-        return report
+    stage = Stages(log, progress)
+    evaluation_stages = stage.per_policy
 
     stage("demonstration and DMP figure")
     dmp_figure(load_demonstration(demonstration_path(config.approach.demonstration)),
@@ -166,11 +150,11 @@ def reproduce(results: Path, work: Path, sizes: ReproduceSizes, seed: int = 0,
     numbers["transient"] = {name: {k: run[k] for k in ("contact_time_s", "sufficient",
                                                       "summaries", "time_split_s")}
                             for name, run in transient["runs"].items()}
-    numbers["wall_time_s"] = time.perf_counter() - started
+    numbers["wall_time_s"] = stage.elapsed_s
     numbers["machine"] = {"python": platform.python_version(), "platform": platform.platform()}
     write_text_atomic(results / "numbers.json", json.dumps(numbers, indent=1, default=float))
     write_text_atomic(results / "README.md", results_readme(numbers, sizes))
-    log(f"[{time.perf_counter() - started:6.0f} s] done; wrote {results}")
+    log(f"[{stage.elapsed_s:6.0f} s] done; wrote {results}")
     return numbers
 
 

@@ -1,0 +1,144 @@
+"""`pih variants`: every policy on every task variant, the table that tells methods apart.
+
+Policies: lfd, analytic, spiral, and gp-sign / gp-regression twice, once with a model trained on
+nominal probes and once with one trained on randomized probes (`configs/randomized.yaml`:
+every per-episode draw together). Each cell is the known-location protocol under that variant
+with the wrist placed at the hover pose (approach mode "hover": the DMP approach is the same in
+every variant and costs a fifth of an episode). A model used under a config it was not trained
+for is loaded with `force` on purpose: how a model holds up off its training distribution is
+what the table measures.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from peg_env.atomic_io import write_text_atomic
+from peg_env.config import PegInHoleConfig, build_config
+
+VARIANTS = ("nominal", "tilted", "grasp-offset", "grasp-random", "soft-wrist", "friction",
+            "real-sensor", "tight-0.2", "tight-0.2-chamfer", "tight-0.05", "tight-0.05-chamfer",
+            "randomized")
+PLAIN_POLICIES = ("lfd", "analytic", "spiral")
+GP_POLICIES = ("gp-sign", "gp-regression")
+TRAININGS = ("nominal", "randomized")
+
+
+def variant_config(name: str, **overrides: Any) -> PegInHoleConfig:
+    return build_config(None if name == "nominal" else name, **overrides)
+
+
+def column_names() -> list[str]:
+    return [*PLAIN_POLICIES, *(f"{p} ({t})" for t in TRAININGS for p in GP_POLICIES)]
+
+
+def run_variant_table(results: Path, work: Path, episodes: int = 200,
+                      slow_episodes: int | None = None, probes: int = 1200, seed: int = 0,
+                      workers: int | None = None, resume: bool = False,
+                      variants: tuple[str, ...] = VARIANTS,
+                      stage: Callable[[str], Any] = print,
+                      evaluation_stages: Callable[[str], Any] | None = None) -> dict[str, Any]:
+    """Train the two models, evaluate every policy on every variant, write
+    `results/VARIANTS.md`, `variants.json` and `fig_variants.png`. `slow_episodes` (default:
+    `episodes`) is the count for lfd and spiral, whose episodes cost 5-10 times more."""
+    from . import figures
+    from .collect import collect_once, uniform_plan
+    from .evaluate import ProtocolConfig, evaluate_policies
+    from .train import save_trained, train_model
+
+    work.mkdir(parents=True, exist_ok=True)
+    models = {}
+    for training in TRAININGS:
+        bar = stage(f"variants: collect {probes} {training} probes and train")
+        config = variant_config(training)
+        data = collect_once(uniform_plan(config, probes, seed), work / f"{training}.npz",
+                            workers, resume, bar)
+        model, metrics = train_model(data, seed=seed)
+        models[training] = save_trained(model, metrics, data, work / f"model_{training}.npz")
+    slow = slow_episodes or episodes
+    cells: dict[str, dict[str, dict[str, Any]]] = {}
+    for variant in variants:
+        config = variant_config(variant, mode="hover")
+        cells[variant] = {}
+        for training in TRAININGS:
+            policies = (*PLAIN_POLICIES, *GP_POLICIES) if training == "nominal" else GP_POLICIES
+            counts = {p: slow if p in ("lfd", "spiral") else episodes for p in policies}
+            stem = f"eval_{variant}_{training}"
+            cached = work / f"{stem}.json"
+            if resume and cached.exists():
+                summaries = json.loads(cached.read_text(encoding="utf-8"))["summaries"]
+            else:
+                with warnings.catch_warnings():
+                    warnings.filterwarnings("ignore", message=".*loading anyway.*")
+                    summaries = evaluate_policies(
+                        config, policies, "known-location", counts, seed,
+                        protocols=ProtocolConfig(), model_path=models[training], force=True,
+                        workers=workers, results=work, stem=stem,
+                        progress=evaluation_stages and evaluation_stages(
+                            f"variants: {{policy}} on {variant} ({training} model)")).summaries
+            for s in summaries:
+                name = s["policy"] if s["policy"] in PLAIN_POLICIES else \
+                    f"{s['policy']} ({training})"
+                cells[variant][name] = s
+    table = {"episodes": episodes, "slow_episodes": slow, "probes": probes, "seed": seed,
+             "cells": cells, "discriminating": discriminating_variants(cells)}
+    write_text_atomic(results / "variants.json", json.dumps(table, indent=1, default=float))
+    write_text_atomic(results / "VARIANTS.md", variants_report(table))
+    figures.plot_variants(cells, column_names(), results / "fig_variants.png")
+    return table
+
+
+def _separated(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    """The two Wilson intervals do not overlap."""
+    return a["wilson95"][1] < b["wilson95"][0] or b["wilson95"][1] < a["wilson95"][0]
+
+
+def discriminating_variants(cells: dict[str, dict[str, dict[str, Any]]]) -> list[str]:
+    """Variants on which the nominal-trained GP's interval is separated from the
+    randomized-trained one's or from the analytic baseline's (either direction)."""
+    out = []
+    for variant, row in cells.items():
+        for policy in GP_POLICIES:
+            nominal = row[f"{policy} (nominal)"]
+            if _separated(nominal, row[f"{policy} (randomized)"]) or \
+                    _separated(nominal, row["analytic"]):
+                out.append(variant)
+                break
+    return out
+
+
+def variants_report(table: dict[str, Any]) -> str:
+    columns = column_names()
+    lines = ["# Every policy on every task variant", "",
+             f"Regenerate with `pih variants` ({table['episodes']} known-location episodes per "
+             f"cell, {table['slow_episodes']} for lfd and spiral; models trained on "
+             f"{table['probes']} probes, seed {table['seed']}). A cell is successes/episodes "
+             "and the Wilson 95 % interval.", "",
+             "| variant | " + " | ".join(columns) + " |", "|---|" + "---|" * len(columns)]
+    for variant, row in table["cells"].items():
+        entries = []
+        for column in columns:
+            s = row[column]
+            lo, hi = s["wilson95"]
+            entries.append(f"{s['successes']}/{s['episodes']} [{lo:.2f}, {hi:.2f}]")
+        lines.append(f"| {variant} | " + " | ".join(entries) + " |")
+    found = table["discriminating"]
+    lines += ["", f"Variants on which the nominal-trained GP's interval is separated from the "
+                  f"randomized-trained one's or from the analytic baseline's: {len(found)} "
+                  f"({', '.join(found) or 'none'}).", "",
+              "Probes per success (mean) and failure reasons are in `variants.json`."]
+    return "\n".join(lines) + "\n"
+
+
+def success_matrix(cells: dict[str, dict[str, dict[str, Any]]], columns: list[str]
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Success rates and their Wilson intervals (variants × columns, and × 2)."""
+    rates = np.array([[row[c]["success_rate"] for c in columns] for row in cells.values()])
+    bounds = np.array([[row[c]["wilson95"] for c in columns] for row in cells.values()])
+    return rates, bounds
