@@ -171,7 +171,7 @@ def plot_variants(cells: dict, columns: list[str], path: str | Path) -> Path:
     ax.set_ylabel("success rate (Wilson 95 %)")
     ax.set_ylim(0, 1.05)
     ax.axhline(0.975, color="grey", ls=":", lw=0.8, label="97.5 %")
-    ax.legend(fontsize=7, ncol=4, loc="lower left")
+    ax.legend(fontsize=7, ncol=4, loc="lower center", bbox_to_anchor=(0.5, 1.0))
     ax.grid(alpha=0.3, axis="y")
     fig.tight_layout()
     return _save(fig, path)
