@@ -47,6 +47,30 @@ def _config(config: Path | None, sets: list[str] | None) -> Any:
         raise typer.BadParameter(str(exc)) from exc
 
 
+class _ProgressBars:
+    """One tqdm bar per named piece of work, as a `progress(name, done, total)` callback;
+    `close()` closes them all (a bar closes itself when its work is done)."""
+
+    def __init__(self, describe: Any = None, **bar_options: Any) -> None:
+        self.describe = describe or (lambda name: name[:40])
+        self.options = bar_options
+        self.bars: dict[str, Any] = {}
+
+    def __call__(self, name: str, done: int, total: int) -> None:
+        from tqdm import tqdm
+
+        if name not in self.bars:
+            self.bars[name] = tqdm(total=total, desc=self.describe(name), **self.options)
+        bar = self.bars[name]
+        bar.update(done - bar.n)
+        if done >= total:
+            bar.close()
+
+    def close(self) -> None:
+        for bar in self.bars.values():
+            bar.close()
+
+
 @app.command("config")
 def show_config(config: ConfigOption = None, set_: SetOption = None) -> None:
     """Print the resolved configuration as YAML, with the unit of every key."""
@@ -275,7 +299,6 @@ def evaluate_command(
 ) -> None:
     """Run policies on a protocol; print a table and write JSON + Markdown into RESULTS."""
     import yaml
-    from tqdm import tqdm
 
     from learners.evaluate import (
         EvaluationError,
@@ -290,12 +313,7 @@ def evaluate_command(
         n = episodes or protocol_config.default_episodes(protocol)
     except (OSError, ValueError, TypeError, yaml.YAMLError) as exc:
         raise typer.BadParameter(" ".join(str(exc).split())) from exc
-    bars: dict[str, Any] = {}
-
-    def progress(name: str, done: int, total: int) -> None:
-        if name not in bars:
-            bars[name] = tqdm(total=total, desc=f"{protocol}/{name}", unit="episode")
-        bars[name].update(done - bars[name].n)
+    progress = _ProgressBars(lambda name: f"{protocol}/{name}", unit="episode")
 
     try:
         got = evaluate_policies(
@@ -311,8 +329,7 @@ def evaluate_command(
         typer.echo("interrupted; nothing was written", err=True)
         raise typer.Exit(130) from None
     finally:
-        for bar in bars.values():
-            bar.close()
+        progress.close()
     typer.echo(markdown_table(got.summaries))
     typer.echo(f"wrote {got.json_path} and {got.md_path.name}")
     if got.minari_path is not None:
@@ -340,7 +357,6 @@ def reproduce(
     """Run the whole pipeline from scratch: demo, collect, train, sweep, RMSE study, both
     protocols for every policy, sensor-noise rerun; rewrite the results folder and its
     README (our numbers beside the paper's)."""
-    from tqdm import tqdm
 
     from learners.collect import DatasetError
     from learners.reproduce import ReproduceSizes
@@ -352,14 +368,7 @@ def reproduce(
     for folder in (target, work):
         if folder.exists() and not folder.is_dir():
             raise typer.BadParameter(f"{folder} is a file, not a folder")
-    bars: dict[str, Any] = {}
-
-    def progress(name: str, done: int, total: int) -> None:
-        if name not in bars:
-            bars[name] = tqdm(total=total, desc=name[:40], leave=False)
-        bars[name].update(done - bars[name].n)
-        if done >= total:
-            bars[name].close()
+    progress = _ProgressBars(leave=False)
 
     command = " ".join(["pih reproduce", *(["--quick"] if quick else []),
                         *([f"--config {config}"] if config else []),
@@ -373,8 +382,7 @@ def reproduce(
         typer.echo("interrupted; rerun with --resume to reuse the finished datasets", err=True)
         raise typer.Exit(130) from None
     finally:
-        for bar in bars.values():
-            bar.close()
+        progress.close()
 
 
 @app.command()
@@ -401,7 +409,6 @@ def variants(
     """Every policy on every task variant: lfd, analytic, spiral, and gp-sign / gp-regression
     trained on nominal and on randomized probes. Writes VARIANTS.md (successes with Wilson
     intervals), variants.json and fig_variants.png into RESULTS."""
-    from tqdm import tqdm
 
     from learners.collect import DatasetError
     from learners.stages import Stages
@@ -411,12 +418,7 @@ def variants(
     unknown = sorted(set(chosen) - set(VARIANTS))
     if unknown:
         raise typer.BadParameter(f"unknown variants {unknown}; expected some of {VARIANTS}")
-    bars: dict[str, Any] = {}
-
-    def progress(name: str, done: int, total: int) -> None:
-        if name not in bars:
-            bars[name] = tqdm(total=total, desc=name[:40], leave=False)
-        bars[name].update(done - bars[name].n)
+    progress = _ProgressBars(leave=False)
 
     stages = Stages(typer.echo, progress)
     try:
@@ -428,8 +430,7 @@ def variants(
         typer.echo("interrupted; rerun with --resume to keep the finished cells", err=True)
         raise typer.Exit(130) from None
     finally:
-        for bar in bars.values():
-            bar.close()
+        progress.close()
     typer.echo(f"wrote {results / 'VARIANTS.md'}; discriminating variants: "
                f"{', '.join(table['discriminating']) or 'none'}")
 
