@@ -201,10 +201,8 @@ def run_transient_experiment(config: PegInHoleConfig, noise: dict[str, float], w
     bar = stage(f"transient: contact-time study, {sizes.splits} splits per point")
     study = contact_time_study(series, n_splits=sizes.splits, subset=sizes.subset, seed=seed,
                                progress=bar)
-    contact_s = {name: float(np.nanmean(d.duration_s - d.contact_start_s)) for name, d in
-                 (("noise-free, 10 ms window", full["noise-free"]),
-                  ("F/T noise, 10 ms window", full["F/T noise"]),
-                  ("F/T noise, whole-contact window", full["F/T noise"]))}
+    contact_s = {name: float(np.nanmean(d.duration_s - d.contact_start_s))
+                 for name, (d, _) in series.items()}
     figures.plot_accuracy_vs_contact_time(study, contact_s,
                                           results / "fig_accuracy_vs_contact_time.png")
     numbers: dict[str, Any] = {"study": study, "converged_contact_s": contact_s, "runs": {}}

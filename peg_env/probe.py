@@ -164,9 +164,6 @@ class Prober:
         offset = self.physics.peg_tip_xyz()[:2] - self.physics.hole_xy()
         return bool(np.hypot(*offset) <= self.bore_tolerance_m)
 
-    def inserted(self) -> bool:
-        return self.below_insertion_depth() and self.in_bore()
-
     def _drive(self, ticks: int, rng: np.random.Generator,
                command: Callable[[NDArray[np.float64]], bool],
                judge: Callable[[NDArray[np.float64]], bool] | None = None,
