@@ -436,9 +436,11 @@ def variants(
         min=1, help="Worker processes (default: all cores); the table does not depend on it.")]
     = None,
     resume: Annotated[bool, typer.Option(
-        help="Reuse finished training sets and cells in WORK.")] = False,
+        help="Reuse finished training sets and cells in WORK; a cell run with fewer episodes "
+             "keeps them and runs only the new ones.")] = False,
 ) -> None:
-    """Every policy on every task variant: lfd, analytic, spiral, and gp-sign / gp-regression
+    """Every policy on every task variant: lfd, analytic, spiral, the privileged oracle (a
+    ceiling: it knows where the peg tip is), and gp-sign / gp-regression
     trained on nominal, on randomized and on the variant's own probes ("matched"). Writes
     VARIANTS.md (successes with Wilson intervals), variants.json and fig_variants.png into
     RESULTS."""

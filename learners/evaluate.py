@@ -454,7 +454,8 @@ def evaluate_policies(config: PegInHoleConfig, policies: Sequence[str],
                       force: bool = False, workers: int | None = 1,
                       results: Path = Path("results"), stem: str | None = None,
                       header: str = "", minari_dataset: str | None = None,
-                      progress: Callable[[str, int, int], None] | None = None) -> Evaluation:
+                      progress: Callable[[str, int, int], None] | None = None,
+                      earlier: Sequence[Mapping[str, Any]] = ()) -> Evaluation:
     """For each policy (by name): run the protocol's episodes, the same plan for every policy,
     and summarise; then write `results/<stem>.json` (summaries and every episode) and `.md`.
 
@@ -463,7 +464,11 @@ def evaluate_policies(config: PegInHoleConfig, policies: Sequence[str],
     config unless `force`. `workers`: processes (None: all cores); the records do not depend
     on it. `minari_dataset`: also write every transition of the (single, step-based) policy as
     that local Minari dataset. `progress(policy, done, total)` is called with done = 0 when a
-    policy starts and after each episode. Input errors raise `EvaluationError` up front.
+    policy starts and after each episode. `earlier`: episode records (as in the JSON) of an
+    earlier run of the same policies, config and model, e.g. a shorter one: an episode whose
+    policy, protocol, index and reset seed match is taken from them instead of run again, so a
+    table can grow from 100 to 200 episodes by running only the new ones (the caller vouches
+    that nothing else changed). Input errors raise `EvaluationError` up front.
     """
     from .policies import make_policy
 
@@ -489,6 +494,10 @@ def evaluate_policies(config: PegInHoleConfig, policies: Sequence[str],
         raise EvaluationError(str(exc)) from exc
     if minari_dataset is not None:
         _check_minari_target(minari_dataset, built)
+        if earlier:
+            raise EvaluationError("a Minari dataset needs every episode run: no earlier records")
+    reusable = {(r["policy"], r["protocol"], int(r["episode"]), int(r["seed"])): r
+                for r in earlier}
     n_workers = min(workers or os.cpu_count() or 1, max(counts.values()))
 
     summaries, records, recorded = [], [], []
@@ -496,13 +505,19 @@ def evaluate_policies(config: PegInHoleConfig, policies: Sequence[str],
         for name in policies:
             plan = [(i, s, o) for i, (s, o) in
                     enumerate(protocol_episodes(protocol, counts[name], seed, protocols))]
+            kept = [EpisodeRecord(**reusable[key]) for key in
+                    ((name, protocol, i, s) for i, s, _ in plan) if key in reusable]
+            todo = [e for e in plan if (name, protocol, e[0], e[1]) not in reusable]
+            done = len(kept)
             if progress:
-                progress(name, 0, len(plan))
-            got = runner.run(name, protocol, plan, built[name],
-                             lambda d, t, n=name: progress(n, d, t) if progress else None)
-            records += [record for record, _ in got]
+                progress(name, done, len(plan))
+            got = runner.run(name, protocol, todo, built[name],
+                             lambda d, t, n=name, k=done: progress(n, k + d, k + t)
+                             if progress else None) if todo else []
+            mine = sorted(kept + [record for record, _ in got], key=lambda r: r.episode)
+            records += mine
             recorded += [episode for _, episode in got if episode is not None]
-            summaries.append(summarize([record for record, _ in got]))
+            summaries.append(summarize(mine))
     stem = stem or f"eval_{protocol}"
     json_path, md_path = results / f"{stem}.json", results / f"{stem}.md"
     write_results(summaries, records, json_path, md_path, header=header)

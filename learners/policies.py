@@ -4,7 +4,7 @@ A policy maps the probe's quasi-static wrench to the next lateral correction (m)
 `reset()` at the start of an episode, `act(obs, info) -> action`. Only the first six
 observation entries (the wrench) are used, so the policies work with or without
 `observe_correction`. `info` is passed for policies that track their own history; none of these
-read the privileged `info["offset"]`.
+read the privileged `info["offset"]`, except `oracle`, a ceiling rather than a method.
 """
 
 from __future__ import annotations
@@ -159,6 +159,21 @@ class GPTransientPolicy(GPRegressionPolicy):
     name = "gp-transient"
 
 
+class OraclePolicy:
+    """Not a method but a ceiling: it reads the privileged `info["tip_offset"]` (where the peg
+    tip, as actually grasped, is above the hole) and moves the tip onto the hole's top centre,
+    again after every probe that did not insert. What it cannot insert fails on the physics
+    (jamming, the capture radius, a tilt), not on reading the wrench."""
+
+    name = "oracle"
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, obs: NDArray[np.float32], info: dict[str, Any]) -> NDArray[np.float64]:
+        return -np.asarray(info["tip_offset"], dtype=float)
+
+
 class SpiralSearchPolicy:
     """The industrial baseline: probe at the estimate, then slide over the surface along an
     Archimedean spiral r = pitch·θ/2π around it under the GAC until the peg drops in.
@@ -217,7 +232,8 @@ class SpiralSearchPolicy:
         return {**info, "failure": end}
 
 
-POLICY_NAMES = ("lfd", "analytic", "gp-sign", "gp-regression", "gp-transient", "spiral", "rl")
+POLICY_NAMES = ("lfd", "analytic", "gp-sign", "gp-regression", "gp-transient", "spiral", "rl",
+                "oracle")
 GP_POLICIES = {"gp-sign": GPSignPolicy, "gp-regression": GPRegressionPolicy,
                "gp-transient": GPTransientPolicy}
 
@@ -240,6 +256,8 @@ def make_policy(name: str, model: Any = None, config: PegInHoleConfig | None = N
         return LfDPolicy()
     if name == "spiral":
         return SpiralSearchPolicy()
+    if name == "oracle":
+        return OraclePolicy()
     if name == "analytic":
         g = (config or PegInHoleConfig()).geometry
         return AnalyticPolicy(g.peg_radius_m, g.hole_radius_m)

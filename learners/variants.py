@@ -1,15 +1,16 @@
 """`pih variants`: every policy on every task variant, the table that tells methods apart.
 
-Policies: lfd, analytic, spiral, and gp-sign / gp-regression three times: with a model trained
-on nominal probes, with one trained on randomized probes (`configs/randomized.yaml`: every
-per-episode draw together), and with one trained on probes of the variant itself ("matched": a
-calibration error the training data shares, the fair test of the paper's claim that the method
-needs no careful calibration; for nominal and randomized it is that row's own model). Each
-cell is the known-location protocol under that variant
-with the wrist placed at the hover pose (approach mode "hover": the DMP approach is the same in
-every variant and costs a fifth of an episode). A model used under a config it was not trained
-for is loaded with `force` on purpose: how a model holds up off its training distribution is
-what the table measures.
+Policies: lfd, analytic, spiral, the privileged oracle (a ceiling: it knows where the peg tip
+is, so what it cannot insert fails on the physics, not on reading the wrench), and gp-sign /
+gp-regression three times: with a model trained on nominal probes, with one trained on
+randomized probes (`configs/randomized.yaml`: every per-episode draw together), and with one
+trained on probes of the variant itself ("matched": a calibration error the training data
+shares, the fair test of the paper's claim that the method needs no careful calibration; for
+nominal and randomized it is that row's own model). Each cell is the known-location protocol
+under that variant with the wrist placed at the hover pose (approach mode "hover": the DMP
+approach is the same in every variant and costs a fifth of an episode). A model used under a
+config it was not trained for is loaded with `force` on purpose: how a model holds up off its
+training distribution is what the table measures.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from .results_readme import write_results_readme
 VARIANTS = ("nominal", "tilted", "grasp-offset", "grasp-random", "soft-wrist", "friction",
             "real-sensor", "tight-0.2", "tight-0.2-chamfer", "tight-0.05", "tight-0.05-chamfer",
             "randomized")
-PLAIN_POLICIES = ("lfd", "analytic", "spiral")
+PLAIN_POLICIES = ("lfd", "analytic", "spiral", "oracle")
 GP_POLICIES = ("gp-sign", "gp-regression")
 TRAININGS = ("nominal", "randomized", "matched")
 
@@ -76,6 +77,25 @@ def run_variant_table(results: Path, work: Path, episodes: int = 200,
                                             work / f"model_{training}.npz")
         return models[training]
 
+    def evaluate_cell(config: PegInHoleConfig, counts: dict[str, int], stem: str, source: str,
+                      label: str) -> list[dict[str, Any]]:
+        """One row's policies with one model: taken from `work` on `resume` when a run with
+        exactly these counts finished; otherwise only what is missing is run (new policies,
+        and the episodes beyond a shorter run's, whose records are kept)."""
+        cached = work / f"{stem}.json"
+        earlier = json.loads(cached.read_text(encoding="utf-8")) if resume and cached.exists() \
+            else {"summaries": [], "episodes": []}
+        if {s["policy"]: s["episodes"] for s in earlier["summaries"]} == counts:
+            return earlier["summaries"]
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*loading anyway.*")
+            return evaluate_policies(
+                config, list(counts), "known-location", counts, seed, protocols=ProtocolConfig(),
+                model_path=model_for(source), force=True, workers=workers, results=work,
+                stem=stem, earlier=earlier["episodes"],
+                progress=evaluation_stages and evaluation_stages(
+                    f"variants: {{policy}} on {label}")).summaries
+
     slow = slow_episodes or episodes
     cells: dict[str, dict[str, dict[str, Any]]] = {}
     for variant in variants:
@@ -85,22 +105,11 @@ def run_variant_table(results: Path, work: Path, episodes: int = 200,
             source = variant if training == "matched" else training
             policies = (*PLAIN_POLICIES, *GP_POLICIES) if training == "nominal" else GP_POLICIES
             counts = {p: slow if p in ("lfd", "spiral") else episodes for p in policies}
-            stem = f"eval_{variant}_{training}"
-            cached = work / f"{stem}.json"
             if training == "matched" and source in ("nominal", "randomized"):
                 summaries = [cells[variant][f"{p} ({source})"] for p in GP_POLICIES]
-            elif resume and cached.exists():
-                summaries = json.loads(cached.read_text(encoding="utf-8"))["summaries"]
             else:
-                model_path = model_for(source)
-                with warnings.catch_warnings():
-                    warnings.filterwarnings("ignore", message=".*loading anyway.*")
-                    summaries = evaluate_policies(
-                        config, policies, "known-location", counts, seed,
-                        protocols=ProtocolConfig(), model_path=model_path, force=True,
-                        workers=workers, results=work, stem=stem,
-                        progress=evaluation_stages and evaluation_stages(
-                            f"variants: {{policy}} on {variant} ({training} model)")).summaries
+                summaries = evaluate_cell(config, counts, f"eval_{variant}_{training}", source,
+                                          f"{variant} ({training} model)")
             for summary in summaries:
                 name = summary["policy"] if summary["policy"] in PLAIN_POLICIES else \
                     f"{summary['policy']} ({training})"

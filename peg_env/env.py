@@ -75,7 +75,12 @@ class PegInHoleEnv(gym.Env):
     ## Starting state
     `reset` places the hole (nominal position (0, 0), or `options["hole_xy"]`), draws the error
     (or takes `options["offset"] = (dx, dy)` exactly) and puts the wrist at rest at its hover pose
-    above the estimate (`probe.hover_height_m` above the top surface), out of contact. The sensor
+    above the estimate (`probe.hover_height_m` above the top surface), out of contact. Errors and
+    offsets are measured from the *taught* wrist pose: the one at which the peg, as the
+    configuration holds it, sits centred over the hole (the pose a demonstration records). With
+    a centred grasp it is the hole's position; a fixed grasp error (`geometry.grasp_offset_m`,
+    `geometry.grasp_tilt_rad`, a calibration error) moves it by the tip's lateral shift, while a
+    per-episode re-grasp (`variation.grasp_*`) does not: it is unknown to the robot. The sensor
     is tared there. Reset never probes; the returned observation is the free-space wrench.
 
     ## Episode end
@@ -85,7 +90,7 @@ class PegInHoleEnv(gym.Env):
       with its axis in the bore (within the radial clearance of the hole's axis, plus 0.1 mm of
       admitted contact penetration).
     - `terminated`, `failure="diverged"`: the commanded position is more than
-      `episode.divergence_limit_m` from the true hole (the paper declares failure there). Checked
+      `episode.divergence_limit_m` from the taught pose (the paper declares failure there). Checked
       after the lateral move, before probing: such a step does not probe.
     - `terminated`, `failure="off_surface"`: the tip passed the insertion depth outside the
       bore (the peg went past the plate's edge; only possible with a large divergence limit).
@@ -98,7 +103,8 @@ class PegInHoleEnv(gym.Env):
     ## Info
     | key | meaning | unit |
     |---|---|---|
-    | offset | commanded peg position minus true hole position, x y (privileged) | m |
+    | offset | commanded wrist position minus the taught pose, x y (privileged) | m |
+    | tip_offset | peg tip (this episode's grasp) over the hole's top centre, x y (privileged) | m |
     | probes | probes (and slides) done this episode | 1 |
     | inserted | peg inserted | bool |
     | converged | last probe reached a quasi-steady wrench | bool |
@@ -146,6 +152,11 @@ class PegInHoleEnv(gym.Env):
         self.prober = Prober(c, self.physics, self.sensor)
         self.prober.pose_error_xy = np.zeros(2)  # the robot's repeatability error (m)
         self._variant: dict[str, float] = {}
+        self._tip_shift = np.zeros(2)  # this episode's grasp: tip minus flange, x y (m)
+        # The fixed grasp's tip shift: the taught pose is the hole's position less this.
+        self._taught_shift = _tip_shift(c, np.array(c.geometry.grasp_offset_m, dtype=float),
+                                        tilt_vector(c.geometry.grasp_tilt_rad,
+                                                    c.geometry.grasp_tilt_direction_rad))
         self._apply_variant(draw=False)  # the fixed variant (geometry keys), until reset
         bound = np.float32(c.episode.max_action_m)
         self.action_space = spaces.Box(-bound, bound, shape=(2,), dtype=np.float32)
@@ -173,7 +184,7 @@ class PegInHoleEnv(gym.Env):
         if options:
             raise ValueError(f"unknown reset options {sorted(options)}; "
                              "expected 'offset' and/or 'hole_xy'")
-        estimate = hole_xy + offset
+        estimate = hole_xy - self._taught_shift + offset
         self._reset_episode_state(hole_xy, estimate)
         self._apply_variant(draw=True)
         self.prober.pose_error_xy = np.zeros(2)
@@ -320,8 +331,11 @@ class PegInHoleEnv(gym.Env):
         self._time_split[TIME_SPLIT.index(phase)] += self.physics.time_s - start
 
     def _diverged(self) -> bool:
-        offset = self.prober.commanded[:2] - self._hole_xy
-        return bool(np.linalg.norm(offset) > self.config.episode.divergence_limit_m)
+        return bool(np.linalg.norm(self._offset()) > self.config.episode.divergence_limit_m)
+
+    def _offset(self) -> NDArray[np.float64]:
+        """Commanded wrist position minus the taught pose, x y (m)."""
+        return self.prober.commanded[:2] - (self._hole_xy - self._taught_shift)
 
     def _run_motion(self, motion: Callable[[], ProbeResult | None]
                     ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
@@ -403,6 +417,7 @@ class PegInHoleEnv(gym.Env):
             if hi > 0:
                 stiffness = float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
         grasp_on = bool(np.any(grasp_offset != 0) or np.any(grasp_tilt != 0))
+        self._tip_shift = _tip_shift(c, grasp_offset, grasp_tilt)
         self.physics.apply_variant(
             hole_quat=tilt_quat(hole_tilt) if np.any(hole_tilt != 0) else None,
             grasp=grasp_pose(c, grasp_offset, grasp_tilt) if grasp_on else None,
@@ -457,7 +472,8 @@ class PegInHoleEnv(gym.Env):
 
     def _info(self) -> dict[str, Any]:
         info: dict[str, Any] = {
-            "offset": self.prober.commanded[:2] - self._hole_xy,
+            "offset": self._offset(),
+            "tip_offset": self.prober.commanded[:2] + self._tip_shift - self._hole_xy,
             "probes": self._probes,
             "inserted": self._inserted,
             "converged": self._converged,
@@ -476,6 +492,15 @@ class PegInHoleEnv(gym.Env):
         if self._unstable_reason:
             info["unstable_reason"] = self._unstable_reason
         return info
+
+
+def _tip_shift(config: PegInHoleConfig, grasp_offset_m: NDArray[np.float64],
+               grasp_tilt_rad: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Lateral position of the peg tip relative to the flange (sensor site) for a grasp, x y
+    (m), with the wrist unrotated; (0, 0) for the centred grasp."""
+    if not (np.any(grasp_offset_m != 0) or np.any(grasp_tilt_rad != 0)):
+        return np.zeros(2)
+    return grasp_pose(config, grasp_offset_m, grasp_tilt_rad)[2][:2].copy()
 
 
 def _xy_option(value: Any, name: str) -> NDArray[np.float64]:

@@ -60,6 +60,34 @@ def test_records_do_not_depend_on_the_worker_count(tiny_model_path: Path,
     assert one.md_path.read_text().count("| known-location |") == 2
 
 
+def test_a_longer_run_keeps_a_shorter_runs_episodes_and_runs_only_the_rest(
+        tiny_model_path: Path, tmp_path: Path) -> None:
+    """Growing 2 episodes to 4: the result equals a straight 4-episode run, and the earlier
+    records are taken as they are (a marked one stays marked: it was not run again)."""
+    kwargs = dict(seed=4, model_path=tiny_model_path, workers=1)
+    short = evaluate_policies(HOVER, ["gp-regression"], "known-location", 2,
+                              results=tmp_path / "short", **kwargs)
+    straight = evaluate_policies(HOVER, ["gp-regression"], "known-location", 4,
+                                 results=tmp_path / "straight", **kwargs)
+    earlier = json.loads(short.json_path.read_text())["episodes"]
+    grown = evaluate_policies(HOVER, ["gp-regression"], "known-location", 4, earlier=earlier,
+                              results=tmp_path / "grown", **kwargs)
+    assert [asdict(r) for r in grown.records] == [asdict(r) for r in straight.records]
+    assert grown.summaries == straight.summaries
+    marked = [{**earlier[0], "peak_force_n": 123.0}, earlier[1]]
+    calls: list[tuple[str, int, int]] = []
+    again = evaluate_policies(HOVER, ["gp-regression"], "known-location", 3, earlier=marked,
+                              results=tmp_path / "again", progress=lambda *a: calls.append(a),
+                              **kwargs)
+    assert again.records[0].peak_force_n == 123.0
+    assert [asdict(r) for r in again.records[1:]] == [asdict(r) for r in straight.records[1:3]]
+    assert calls == [("gp-regression", 2, 3), ("gp-regression", 3, 3)]
+    other_seed = evaluate_policies(HOVER, ["gp-regression"], "known-location", 2,
+                                   earlier=marked, results=tmp_path / "other",
+                                   **{**kwargs, "seed": 5})
+    assert all(r.peak_force_n != 123.0 for r in other_seed.records)  # a different plan
+
+
 def test_progress_counts_episodes_per_policy(tmp_path: Path) -> None:
     calls: list[tuple[str, int, int]] = []
     evaluate_policies(HOVER, ["lfd"], "known-location", 2, seed=0, workers=1,

@@ -192,3 +192,20 @@ def test_protocols_yaml_equals_the_defaults() -> None:
 
     path = Path(__file__).resolve().parents[1] / "configs" / "protocols.yaml"
     assert ProtocolConfig.from_yaml(path) == ProtocolConfig()
+
+
+@pytest.mark.parametrize("overrides", [{}, {"grasp_offset_max_m": 0.003,
+                                            "grasp_tilt_max_rad": 0.03}])
+def test_the_oracle_inserts_on_its_first_probe_where_the_physics_allows(overrides) -> None:
+    """The ceiling of the variants table: knowing the tip's true offset (here with a grasp
+    re-drawn every episode too), one probe inserts from anywhere in the error range."""
+    from learners.policies import make_policy
+    from peg_env.env import PegInHoleEnv
+
+    env = PegInHoleEnv(mode="hover", **overrides)
+    oracle = make_policy("oracle")
+    for seed in range(3):
+        obs, info = env.reset(seed=seed)
+        oracle.reset()
+        obs, _, terminated, _, info = env.step(oracle.act(obs, info))
+        assert terminated and info["inserted"] and info["probes"] == 1

@@ -90,11 +90,13 @@ def test_every_variant_off_is_bit_identical_to_head(case: str) -> None:
 @pytest.mark.parametrize("r", [(0.003, 0.0), (0.0015, -0.0025)])
 def test_grasp_offset_shifts_the_moment_by_r_cross_f(r: tuple[float, float]) -> None:
     """The same contact (the tilted peg's lowest edge point on the plate, 25 mm from the hole)
-    read by a centred and an offset peg: ΔM = r × F, ΔF = 0."""
+    read by a centred and an offset peg: ΔM = r × F, ΔF = 0. An offset is measured from the
+    taught pose, where the fixed grasp's tip is centred, so one offset puts both tips (and so
+    both pegs, tilted alike) at the same place."""
     tilt = dict(grasp_tilt_rad=np.radians(2.0), grasp_tilt_direction_rad=0.5)
-    where = np.array([0.025, 0.0])
-    centred = run_probe(_env(**tilt), tuple(where))
-    offset = run_probe(_env(grasp_offset_m=r, **tilt), tuple(where - r))
+    where = (0.025, 0.0)
+    centred = run_probe(_env(**tilt), where)
+    offset = run_probe(_env(grasp_offset_m=r, **tilt), where)
     assert centred.converged and offset.converged
     predicted = np.cross([r[0], r[1], 0.0], offset.wrench[:3])
     assert np.linalg.norm(predicted) > 0.01  # N·m: well above the moment noise
@@ -110,6 +112,33 @@ def test_grasp_moves_the_peg_not_the_sensor() -> None:
     site = env.physics.data.site_xpos[env.physics._site]
     assert np.allclose(env.physics.peg_tip_xyz()[:2] - site[:2], [0.003, -0.001], atol=1e-6)
     assert env.physics.data.sensordata.size == 6  # the F/T sensor stays at the flange site
+
+
+def test_offsets_are_measured_from_the_taught_pose_of_a_fixed_grasp() -> None:
+    """A fixed grasp error is a calibration error a demonstration records: offset (0, 0) is the
+    wrist pose that centres the tip (L sin α sideways for a tilt α, plus the offset r), and the
+    peg inserts there on its first probe."""
+    length, alpha, r = 0.05, np.radians(2.0), np.array([0.003, -0.001])
+    env = _env(grasp_offset_m=tuple(r), grasp_tilt_rad=alpha, grasp_tilt_direction_rad=0.0)
+    _, info = env.reset(seed=3, options={"offset": (0.0, 0.0)})
+    assert np.allclose(info["tip_offset"], 0.0, atol=1e-12)
+    site = env.physics.data.site_xpos[env.physics._site][:2]
+    # The axis leans toward +x from tip to sensor, so the tip sits at -x of the grasp point.
+    assert np.allclose(site, -(r - [length * np.sin(alpha), 0.0]), atol=1e-5)
+    _, _, terminated, _, info = env.step((0.0, 0.0))
+    assert terminated and info["inserted"] and info["probes"] == 1
+
+
+def test_a_regrasp_is_not_in_the_taught_pose() -> None:
+    """A grasp re-drawn every episode is unknown to the robot: offsets stay measured from the
+    hole, and the tip sits off by the drawn grasp (what the oracle reads)."""
+    env = _env(grasp_offset_max_m=0.003)
+    _, info = env.reset(seed=5, options={"offset": (0.001, 0.002)})
+    v = info["variant"]
+    assert info["offset"] == pytest.approx([0.001, 0.002], abs=1e-9)
+    drawn = np.array([v["grasp_offset_x_m"], v["grasp_offset_y_m"]])
+    assert np.linalg.norm(drawn) > 1e-4
+    assert np.allclose(info["tip_offset"], info["offset"] + drawn, atol=1e-9)
 
 
 # -- 3. soft wrist ---------------------------------------------------------------------------------
