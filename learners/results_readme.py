@@ -169,18 +169,39 @@ def _pct(summary: dict[str, Any]) -> str:
 def variants_section(table: dict[str, Any]) -> list[str]:
     """What `pih variants` shows, and what its grasp-error rows say about the paper's claim."""
     cells = table["cells"]
+    oracle = all("oracle" in row for row in cells.values())
     lines = ["## Task variants", "",
              f"`pih variants` ({table['episodes']} known-location episodes per cell, "
              f"{table['slow_episodes']} for lfd and spiral; `VARIANTS.md`, `fig_variants.png`). "
-             "Best GP policy by training data, success with Wilson 95 % interval:", "",
+             "Best GP policy by training data, success with Wilson 95 % interval"
+             + ("; the oracle knows where the peg tip is (a ceiling, not a method)" if oracle
+                else "") + ":", "",
              "| variant | analytic | best GP, nominal-trained | best GP, matched (trained on "
-             "the variant) | best GP, randomized-trained | spiral |", "|---|---|---|---|---|---|"]
+             "the variant) | best GP, randomized-trained | spiral |" + (" oracle |" if oracle
+                                                                        else ""),
+             "|---|---|---|---|---|---|" + ("---|" if oracle else "")]
     for variant, row in cells.items():
         gp = [f"{_pct(s)} ({name})" if name else "–"
               for name, s in (_best(row, t) for t in TRAINED)]
         lines.append(f"| {variant} | {_pct(row['analytic'])} | " + " | ".join(gp)
-                     + f" | {_pct(row['spiral'])} |")
+                     + f" | {_pct(row['spiral'])} |"
+                     + (f" {_pct(row['oracle'])} |" if oracle else ""))
     lines.append("")
+    if oracle:
+        worst = min(cells, key=lambda v: cells[v]["oracle"]["success_rate"])
+        lines.append(f"- The physics allows insertion on every variant: the oracle's lowest "
+                     f"row is {worst}, {_pct(cells[worst]['oracle'])}. What the policies miss "
+                     "is lost in reading the wrench or in stepping, not to jamming or the "
+                     "capture radius.")
+    edge = edge_contact_variants(table)
+    if edge:
+        share = [table["support"][v]["along_offset"] for v in edge]
+        lines.append(f"- Edge contact (`VARIANTS.md`, where the peg rests): on {', '.join(edge)} "
+                     "a tilt, of the hole or of the peg in the gripper, makes the flat face "
+                     "touch with one edge point, so the support lies where the tilt puts it, "
+                     f"not along the offset (along it in {min(share):.2f}-{max(share):.2f} of "
+                     "the probes; 0.25 is chance). The moment then carries the tilt, and one "
+                     "quasi-static wrench says little about the offset.")
     if all(v in cells and "gp-sign (matched)" in cells[v] for v in GRASP_ROWS):
         lines += grasp_claim(cells)
     wide = [v for v in cells if not v.startswith("tight-0.05")]
@@ -191,37 +212,47 @@ def variants_section(table: dict[str, Any]) -> list[str]:
     return lines
 
 
+def edge_contact_variants(table: dict[str, Any]) -> list[str]:
+    """Variants whose probes rest on the tilt's edge point (at least half of the tilted ones)
+    rather than along the offset (under half), from `learners.support`'s statistics."""
+    return [v for v, s in table.get("support", {}).items()
+            if s["along_tilt"] >= 0.5 and s["along_offset"] < 0.5]
+
+
 def grasp_claim(cells: dict[str, dict[str, Any]]) -> list[str]:
     """The paper: the method works "even when the axis of the peg is not aligned with the F/T
-    sensor". The rows say how far that holds: the same grasp error in training and test (a
-    calibration error, "matched") and one re-drawn every episode."""
-    fixed, drawn = cells["grasp-offset"], cells["grasp-random"]
-    nominal_cell = _best(fixed, "nominal")
-    matched = _best(fixed, "matched")
+    sensor". The rows say how far that holds: a fixed grasp error (a calibration error, the
+    same in training and test: "matched"), offset alone (grasp-shift, if in the table) and
+    offset with a 2° tilt (grasp-offset), and one re-drawn every episode (grasp-random)."""
+    drawn = cells["grasp-random"]
+    fixed_rows = [v for v in ("grasp-shift", "grasp-offset") if v in cells]
     drawn_best = max((_best(drawn, t) for t in TRAINED), key=lambda b: b[1]["success_rate"])
-    holds = matched[1]["wilson95"][0] >= 0.9
-    lines = [
-        "- The paper's claim that its method works \"even when the axis of the peg is not "
-        "aligned with the F/T sensor\", tested on the grasp-error rows (peg up to 3 mm off "
-        "the sensor axis and 2° tilted in the gripper):",
-        f"  - a fixed grasp error (grasp-offset) with models trained on a centred peg: "
-        f"{_pct(nominal_cell[1])} ({nominal_cell[0]}); the closed form, calibrated for a "
-        f"centred peg: {_pct(fixed['analytic'])};",
-        f"  - the same fixed error, models trained on probes taken with it (matched, the paper's "
-        f"setting: it trained on its own robot's grasp): {_pct(matched[1])} ({matched[0]});",
-        f"  - a grasp error re-drawn every episode (grasp-random), best of any training: "
-        f"{_pct(drawn_best[1])} ({drawn_best[0]}).",
-        ("  - So the claim holds where the paper tested it: a grasp error the training data "
-         "shares is learned, while the closed form, which assumes a centred peg, breaks."
-         if holds else
-         "  - So the claim does not hold here even in its narrow form: a grasp error the "
-         "training data shares is not learned well enough to insert reliably (the matched "
-         "interval lies below 90 %)."),
-        ("  - A grasp error that changes from episode to episode is not learned from one "
-         "quasi-static wrench: the wrench cannot tell a grasp offset from a hole offset."
-         if drawn_best[1]["wilson95"][1] < 0.9 else
-         "  - Even a grasp error re-drawn every episode is tolerated by the best policy."),
-    ]
+    lines = ["- The paper's claim that its method works \"even when the axis of the peg is not "
+             "aligned with the F/T sensor\", tested on the grasp-error rows:"]
+    holds = {}
+    for variant in fixed_rows:
+        row = cells[variant]
+        nominal_cell, matched = _best(row, "nominal"), _best(row, "matched")
+        holds[variant] = matched[1]["wilson95"][0] >= 0.9
+        what = ("peg axis 3 mm off the sensor axis, parallel" if variant == "grasp-shift" else
+                "3 mm off and tilted 2° in the gripper")
+        lines.append(
+            f"  - {variant} ({what}, fixed): trained on a centred peg {_pct(nominal_cell[1])} "
+            f"({nominal_cell[0]}); the closed form, calibrated for a centred peg, "
+            f"{_pct(row['analytic'])}; trained on probes taken with this grasp (matched, the "
+            f"paper's setting: it trained on its own robot's grasp) {_pct(matched[1])} "
+            f"({matched[0]}).")
+    lines.append(f"  - grasp-random (up to 3 mm and 2°, re-drawn every episode), best of any "
+                 f"training: {_pct(drawn_best[1])} ({drawn_best[0]}).")
+    for variant, ok in holds.items():
+        lines.append(
+            f"  - So on {variant} the claim " + (
+                "holds where the paper tested it: a grasp error the training data shares is "
+                "learned." if ok else
+                "does not hold even in its narrow form: the matched interval lies below 90 %."))
+    lines.append("  - A grasp error that changes from episode to episode is not learned from one "
+                 "quasi-static wrench either." if drawn_best[1]["wilson95"][1] < 0.9 else
+                 "  - Even a grasp error re-drawn every episode is tolerated by the best policy.")
     return lines
 
 

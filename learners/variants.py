@@ -27,10 +27,11 @@ from peg_env.atomic_io import write_text_atomic
 from peg_env.config import PegInHoleConfig, build_config
 
 from .results_readme import write_results_readme
+from .support import support_statistics
 
-VARIANTS = ("nominal", "tilted", "grasp-offset", "grasp-random", "soft-wrist", "friction",
-            "real-sensor", "tight-0.2", "tight-0.2-chamfer", "tight-0.05", "tight-0.05-chamfer",
-            "randomized")
+VARIANTS = ("nominal", "tilted", "grasp-shift", "grasp-offset", "grasp-random", "soft-wrist",
+            "friction", "real-sensor", "tight-0.2", "tight-0.2-chamfer", "tight-0.05",
+            "tight-0.05-chamfer", "randomized")
 PLAIN_POLICIES = ("lfd", "analytic", "spiral", "oracle")
 GP_POLICIES = ("gp-sign", "gp-regression")
 TRAININGS = ("nominal", "randomized", "matched")
@@ -118,9 +119,12 @@ def run_variant_table(results: Path, work: Path, episodes: int = 200,
     accuracy = {variant: {training: model_accuracy(
         model_for(variant if training == "matched" else training), work / f"{variant}.npz",
         seed) for training in TRAININGS} for variant in variants}
+    support = {variant: support_statistics(
+        work / f"{variant}.npz", variant_config(variant).geometry.peg_radius_m,
+        variant_config(variant).geometry.peg_length_m) for variant in variants}
     table = {"episodes": episodes, "slow_episodes": slow, "probes": probes, "seed": seed,
              "cells": cells, "discriminating": discriminating_variants(cells),
-             "model_accuracy": accuracy}
+             "model_accuracy": accuracy, "support": support}
     write_text_atomic(results / "variants.json", json.dumps(table, indent=1, default=float))
     write_text_atomic(results / "VARIANTS.md", variants_report(table))
     figures.plot_variants(cells, column_names(), results / "fig_variants.png")
@@ -199,6 +203,24 @@ def variants_report(table: dict[str, Any]) -> str:
             lines.append(f"| {variant} | " + " | ".join(
                 f"{a['sign_accuracy']:.2f}, {1e3 * a['rmse_m']:.2f}, {1e3 * a['mean_std_m']:.2f}"
                 for a in (row[t] for t in TRAININGS)) + " |")
+    if "support" in table:
+        lines += ["", "## Why: where the peg rests", "",
+                  "From each variant's training probes in contact (`learners.support`): the "
+                  "support point (centre of pressure) solved from M = r × F, its median distance "
+                  "from the peg's axis in peg radii (1 = on the face's edge), the fraction of "
+                  "probes whose support lies within 45° of the offset's direction (what the "
+                  "policies read; 0.25 is chance), and of the tilted ones the fraction at the "
+                  "edge point a tilt makes touch first. The oracle column is the ceiling: it "
+                  "knows where the tip is.", "",
+                  "| variant | probes | support radius / peg radius | along the offset | "
+                  "at the tilt's edge | oracle |", "|---|---|---|---|---|---|"]
+        for variant, s in table["support"].items():
+            tilt = "–" if np.isnan(s["along_tilt"]) else f"{s['along_tilt']:.2f}"
+            oracle = table["cells"][variant].get("oracle")
+            lines.append(f"| {variant} | {s['probes']:.0f} | {s['support_radius_fraction']:.2f} "
+                         f"| {s['along_offset']:.2f} | {tilt} | "
+                         + (f"{oracle['successes']}/{oracle['episodes']}" if oracle else "–")
+                         + " |")
     return "\n".join(lines) + "\n"
 
 

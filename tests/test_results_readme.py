@@ -30,15 +30,18 @@ def _row(nominal: int, matched: int, randomized: int, analytic: int = 10) -> dic
 
 
 def test_the_grasp_claim_sentence_follows_the_numbers() -> None:
-    learned = "\n".join(grasp_claim({"grasp-offset": _row(20, 199, 30),
+    learned = "\n".join(grasp_claim({"grasp-shift": _row(20, 199, 30),
+                                     "grasp-offset": _row(20, 150, 30),
                                      "grasp-random": _row(20, 20, 30)}))
-    assert "the claim holds where the paper tested it" in learned
-    assert "100 % [97, 100] (gp-sign)" in learned  # the matched cell, 199/200
+    assert "on grasp-shift the claim holds where the paper tested it" in learned
+    assert "on grasp-offset the claim does not hold even in its narrow form" in learned
+    assert "100 % [97, 100] (gp-sign)" in learned  # grasp-shift's matched cell, 199/200
     assert "is not learned from one quasi-static wrench" in learned
-    not_learned = "\n".join(grasp_claim({"grasp-offset": _row(20, 150, 30),
-                                         "grasp-random": _row(20, 20, 195)}))
-    assert "the claim does not hold here" in not_learned
-    assert "Even a grasp error re-drawn every episode is tolerated" in not_learned
+    older = "\n".join(grasp_claim({"grasp-offset": _row(20, 150, 30),
+                                   "grasp-random": _row(20, 20, 195)}))  # no grasp-shift row
+    assert "grasp-shift" not in older
+    assert "on grasp-offset the claim does not hold" in older
+    assert "Even a grasp error re-drawn every episode is tolerated" in older
 
 
 def test_sample_efficiency_pools_seeds_and_finds_the_size_that_suffices() -> None:

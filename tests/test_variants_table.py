@@ -80,6 +80,9 @@ def test_matched_models_are_trained_on_each_variant_and_reused_where_they_exist(
     scored: list[tuple[str, str]] = []
     monkeypatch.setattr(variants, "model_accuracy", lambda model, data, seed: scored.append(
         (model.stem, data.stem)) or {"sign_accuracy": 1.0, "rmse_m": 0.0, "mean_std_m": 0.0})
+    monkeypatch.setattr(variants, "support_statistics", lambda data, radius, lever: {
+        "probes": 1.0, "support_radius_fraction": 0.5, "along_offset": 1.0,
+        "along_tilt": float("nan")})
     table = run_variant_table(tmp_path, tmp_path / "work", variants=("nominal", "friction"),
                               stage=lambda name: None)
     assert collected == ["nominal", "randomized", "friction"]  # nominal's matched: no retrain
@@ -95,4 +98,6 @@ def test_matched_models_are_trained_on_each_variant_and_reused_where_they_exist(
     assert scored == [("model_nominal", "nominal"), ("model_randomized", "nominal"),
                       ("model_nominal", "nominal"), ("model_nominal", "friction"),
                       ("model_randomized", "friction"), ("model_friction", "friction")]
-    assert "## Why: how well each model reads" in (tmp_path / "VARIANTS.md").read_text()
+    report = (tmp_path / "VARIANTS.md").read_text()
+    assert "## Why: how well each model reads" in report
+    assert "| friction | 1 | 0.50 | 1.00 | – | 13/200 |" in report  # oracle: len("model_nominal")

@@ -1,0 +1,1 @@
+../peg_env/presets/grasp-shift.yaml
