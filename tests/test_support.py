@@ -45,3 +45,28 @@ def test_on_a_tilted_hole_the_face_rests_on_its_edge_whatever_the_offset() -> No
         assert np.hypot(*cop) == pytest.approx(0.010, rel=0.05)
         assert np.arctan2(cop[1], cop[0]) == pytest.approx(np.pi, abs=np.radians(15)) or \
             np.arctan2(cop[1], cop[0]) == pytest.approx(-np.pi, abs=np.radians(15))
+
+
+@pytest.mark.parametrize(("overrides", "along_offset", "along_tilt"), [
+    ({}, (0.9, 1.0), None),
+    ({"hole_tilt_rad": 0.02, "hole_tilt_direction_rad": 1.0}, (0.0, 0.6), (0.75, 1.0)),
+])
+def test_support_statistics_of_a_collected_dataset(tmp_path, overrides, along_offset,
+                                                   along_tilt) -> None:
+    """Nominal probes rest along their offset; probes on a tilted hole rest on the edge the
+    tilt raises, a peg radius out."""
+    from learners.collect import collect, uniform_plan
+    from learners.support import support_statistics
+    from peg_env.config import build_config
+
+    config = build_config(mode="hover", **overrides)
+    path = collect(uniform_plan(config, 16, seed=3, chunk_size=16), tmp_path / "p.npz",
+                   workers=1)
+    stats = support_statistics(path, config.geometry.peg_radius_m, LEVER)
+    assert stats["probes"] >= 12
+    assert along_offset[0] <= stats["along_offset"] <= along_offset[1]
+    if along_tilt is None:
+        assert np.isnan(stats["along_tilt"]) and stats["support_radius_fraction"] < 0.6
+    else:
+        assert along_tilt[0] <= stats["along_tilt"] <= along_tilt[1]
+        assert stats["support_radius_fraction"] == pytest.approx(1.0, abs=0.05)
