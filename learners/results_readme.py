@@ -189,10 +189,13 @@ def variants_section(table: dict[str, Any]) -> list[str]:
     lines.append("")
     if oracle:
         worst = min(cells, key=lambda v: cells[v]["oracle"]["success_rate"])
-        lines.append(f"- The physics allows insertion on every variant: the oracle's lowest "
-                     f"row is {worst}, {_pct(cells[worst]['oracle'])}. What the policies miss "
-                     "is lost in reading the wrench or in stepping, not to jamming or the "
-                     "capture radius.")
+        floor = cells[worst]["oracle"]
+        lines.append("- The physics allows insertion on every variant: the oracle "
+                     + (f"inserts every episode of every row ({floor['episodes']} each)"
+                        if floor["successes"] == floor["episodes"] else
+                        f"does worst on {worst}, {_pct(floor)}")
+                     + ". What the policies miss is lost in reading the wrench or in "
+                     "stepping, not to jamming or the capture radius.")
     edge = edge_contact_variants(table)
     if edge:
         share = [table["support"][v]["along_offset"] for v in edge]
