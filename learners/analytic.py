@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .support import centre_of_pressure
+
 
 def support_lever_m(offset_m: float | NDArray[np.float64], peg_radius_m: float,
                     hole_radius_m: float, samples: int = 4001) -> NDArray[np.float64]:
@@ -83,10 +85,9 @@ class AnalyticPolicy:
 
     def estimate_offset(self, wrench: NDArray[np.float64]) -> NDArray[np.float64]:
         """d = p̂ · |d|(|p|) with p = (-My, Mx)/Fz (m); zeros without a support force."""
-        fz, mx, my = float(wrench[2]), float(wrench[3]), float(wrench[4])
-        if fz < self.min_force_n:
+        if float(wrench[2]) < self.min_force_n:
             return np.zeros(2)
-        lever = np.array([-my, mx]) / fz
+        lever = centre_of_pressure(wrench, lever_m=0.0)[0]  # lateral forces neglected
         size = np.linalg.norm(lever)
         if size == 0:
             return np.zeros(2)

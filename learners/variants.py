@@ -119,9 +119,9 @@ def run_variant_table(results: Path, work: Path, episodes: int = 200,
     accuracy = {variant: {training: model_accuracy(
         model_for(variant if training == "matched" else training), work / f"{variant}.npz",
         seed) for training in TRAININGS} for variant in variants}
-    support = {variant: support_statistics(
-        work / f"{variant}.npz", variant_config(variant).geometry.peg_radius_m,
-        variant_config(variant).geometry.peg_length_m) for variant in variants}
+    geometries = {variant: variant_config(variant).geometry for variant in variants}
+    support = {variant: support_statistics(work / f"{variant}.npz", g.peg_radius_m,
+                                           g.peg_length_m) for variant, g in geometries.items()}
     table = {"episodes": episodes, "slow_episodes": slow, "probes": probes, "seed": seed,
              "cells": cells, "discriminating": discriminating_variants(cells),
              "model_accuracy": accuracy, "support": support}

@@ -153,11 +153,9 @@ class PegInHoleEnv(gym.Env):
         self.prober.pose_error_xy = np.zeros(2)  # the robot's repeatability error (m)
         self._variant: dict[str, float] = {}
         self._tip_shift = np.zeros(2)  # this episode's grasp: tip minus flange, x y (m)
-        # The fixed grasp's tip shift: the taught pose is the hole's position less this.
-        self._taught_shift = _tip_shift(c, np.array(c.geometry.grasp_offset_m, dtype=float),
-                                        tilt_vector(c.geometry.grasp_tilt_rad,
-                                                    c.geometry.grasp_tilt_direction_rad))
         self._apply_variant(draw=False)  # the fixed variant (geometry keys), until reset
+        # The fixed grasp's tip shift: the taught pose is the hole's position less this.
+        self._taught_shift = self._tip_shift.copy()
         bound = np.float32(c.episode.max_action_m)
         self.action_space = spaces.Box(-bound, bound, shape=(2,), dtype=np.float32)
         obs_dim = (6 + 6 * c.probe.transient_segments * c.episode.observe_transient
@@ -417,10 +415,12 @@ class PegInHoleEnv(gym.Env):
             if hi > 0:
                 stiffness = float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
         grasp_on = bool(np.any(grasp_offset != 0) or np.any(grasp_tilt != 0))
-        self._tip_shift = _tip_shift(c, grasp_offset, grasp_tilt)
+        grasp = grasp_pose(c, grasp_offset, grasp_tilt) if grasp_on else None
+        # The tip's lateral position relative to the flange, wrist unrotated.
+        self._tip_shift = np.zeros(2) if grasp is None else grasp[2][:2].copy()
         self.physics.apply_variant(
             hole_quat=tilt_quat(hole_tilt) if np.any(hole_tilt != 0) else None,
-            grasp=grasp_pose(c, grasp_offset, grasp_tilt) if grasp_on else None,
+            grasp=grasp,
             friction=friction, rotational_stiffness_nm_per_rad=stiffness)
 
         def polar(vector: NDArray[np.float64]) -> tuple[float, float]:
@@ -492,15 +492,6 @@ class PegInHoleEnv(gym.Env):
         if self._unstable_reason:
             info["unstable_reason"] = self._unstable_reason
         return info
-
-
-def _tip_shift(config: PegInHoleConfig, grasp_offset_m: NDArray[np.float64],
-               grasp_tilt_rad: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Lateral position of the peg tip relative to the flange (sensor site) for a grasp, x y
-    (m), with the wrist unrotated; (0, 0) for the centred grasp."""
-    if not (np.any(grasp_offset_m != 0) or np.any(grasp_tilt_rad != 0)):
-        return np.zeros(2)
-    return grasp_pose(config, grasp_offset_m, grasp_tilt_rad)[2][:2].copy()
 
 
 def _xy_option(value: Any, name: str) -> NDArray[np.float64]:
