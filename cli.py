@@ -564,6 +564,50 @@ def variants(
                f"{', '.join(table['discriminating']) or 'none'}")
 
 
+@app.command("sensor-study")
+def sensor_study(
+    out: Annotated[Path, typer.Option(
+        help="Work folder (probes, the two models, one JSON per evaluation); a rerun "
+             "resumes it.")] = Path("runs/sensor-study"),
+    results: Annotated[Path, typer.Option(
+        help="Folder for SENSOR_ROBUSTNESS.md, sensor_robustness.json and the figure.")]
+    = Path("results"),
+    sweep_episodes: Annotated[int, typer.Option(
+        min=1, help="Episodes per policy at each noise and step multiple, and under each "
+                    "preset for the std-scaled GPs (the comparison).")] = 50,
+    preset_episodes: Annotated[int, typer.Option(
+        min=1, help="Episodes per policy under each sensor preset (the target's 200).")] = 200,
+    probes: Annotated[int, typer.Option(
+        min=20, help="Noise-free nominal training probes.")] = 1200,
+    workers: Annotated[int | None, typer.Option(
+        min=1, help="Processes per evaluation (default: all cores); results do not depend "
+                    "on it.")] = None,
+) -> None:
+    """The policies under the wrist sensor (issue 21): success of analytic, gp-sign and
+    gp-regression against noise σ (0-3x the Robotiq FT 300's) and quantisation step, and under
+    every sensor preset (real-sensor, ft300, mini45, hex-e), with the GPs trained on noise-free
+    nominal probes the old way (inputs scaled by their training std) and the new way (the input
+    floor). Writes SENSOR_ROBUSTNESS.md, sensor_robustness.json, fig_sensor_robustness.png."""
+    from learners.data.collect import DatasetError
+    from learners.studies.sensor_robustness import StudySettings, run_sensor_study
+
+    settings = StudySettings(sweep_episodes=sweep_episodes, preset_episodes=preset_episodes,
+                             probes=probes)
+    progress = _ProgressBars(unit="episode", leave=False)
+    command = " ".join(["pih sensor-study",
+                        *([f"--sweep-episodes {sweep_episodes}"] if sweep_episodes != 50 else []),
+                        *([f"--preset-episodes {preset_episodes}"]
+                          if preset_episodes != 200 else []),
+                        *([f"--probes {probes}"] if probes != 1200 else [])])
+    with _command_errors((DatasetError,), "interrupted; finished evaluations are kept in "
+                         f"{out}: rerun the same command to resume", progress):
+        aggregate = run_sensor_study(settings, out, None, workers, progress, typer.echo)
+        from learners.studies.sensor_robustness import write_report
+
+        write_report(aggregate, results, command)
+    typer.echo(f"wrote {results / 'SENSOR_ROBUSTNESS.md'}")
+
+
 @app.command()
 def sweep(
     spec: Annotated[Path, typer.Argument(

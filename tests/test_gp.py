@@ -302,7 +302,7 @@ def test_model_io_roundtrip(model, saved, data) -> None:
     assert np.array_equal(loaded.predict_offset(Wt), model.predict_offset(Wt))
     assert model_io.read_metadata(saved)["dataset"] == {"n": N_TRAIN}
     with np.load(saved, allow_pickle=False) as z:  # plain arrays, exactly the documented layout
-        assert sorted(z.files) == sorted(model_io.FILE_LAYOUT)
+        assert sorted(z.files) == sorted({**model_io.FILE_LAYOUT, **model_io.OPTIONAL_LAYOUT})
         assert all(z[k].dtype != object for k in z.files)
 
 

@@ -5,7 +5,7 @@ Reproduces the "Predictive Model for Correcting Misalignment" of Jha et al.: per
 ``GaussianProcessClassifier`` predicts its sign, both from the 6-D wrench
 ``w = [Fx, Fy, Fz (N), Mx, My, Mz (N m)]``.
 
-Kernels (inputs are standardised, so length-scales are in units of one input std):
+Kernels (inputs are standardised, so length-scales are in units of one input scale):
 
 * regressor: ``C * RBF + WhiteKernel`` (the paper's RBF + white sum; the constant ``C`` lets the
   signal amplitude be learned instead of being pinned to the target variance), ``normalize_y``.
@@ -29,6 +29,18 @@ GPC ~3 s per axis with 1 restart) and the final models are refitted on all point
 isotropic RBF by ~7 % RMSE (0.515/0.504 mm) at ~4x the search cost, so it stays the default.
 Loading (refit with fixed hyper-parameters; the GPC still runs its Laplace Newton iterations on
 all points) takes 1.9 s at 1,200 points; ``max_train_points`` caps the classifier's set.
+
+Input scaling (issue 21). Each wrench component is divided by its training std, but never by
+less than ``input_floor`` (forces, moments): the finest step a wrist sensor reports, the FT 300's
+0.01 N and 0.001 N·m. A component whose training spread is below that floor varies less than a
+sensor can resolve, so it carries no information a robot could use and is left out of the
+kernels (held at zero after scaling). Why: with the std alone, a channel the simulator holds
+constant (the GAC holds Fz to 2 µN over 1,200 noise-free probes) gets a scale of micro-newtons,
+any real sensor's reading then lies thousands of scales from every training point, the kernel
+vanishes and every prediction falls back to the prior (held-out sign accuracy 0.53 on the
+real-sensor row). ``input_floor=None`` is the old scaling, which models saved before it use;
+it is still the default because every GP number in results/ was computed with it, and the
+switch comes with their regeneration (``pih sensor-study`` measures both).
 
 The file format (pickle-free ``.npz``, its validation and the config-hash check) lives in
 :mod:`learners.models.model_io`; ``MisalignmentModel.save`` / ``load`` / ``read_metadata``
@@ -62,7 +74,12 @@ from learners.models.model_io import (
     ModelFileError,
 )
 
+#: [N, N·m] Default scale floor of the force and moment inputs: the Robotiq FT 300's transport
+#: step (forces sent as integers of 0.01 N, moments of 0.001 N·m; ../shared/sensors.md).
+DEFAULT_INPUT_FLOOR: tuple[float, float] = (0.01, 0.001)
+
 __all__ = [
+    "DEFAULT_INPUT_FLOOR",
     "SCHEMA_VERSION",
     "AXES",
     "ModelFileError",
@@ -235,8 +252,14 @@ class MisalignmentModel(BaseEstimator):
         shared: fit at 1,200 points took 47-62 s with 2 BLAS threads vs 13.4 s with 1.
     random_state : int
         Seed for subsampling and optimiser restarts.
+    input_floor : (float, float) or None
+        Smallest scale [N, N·m] of the force and moment inputs; components that vary less over
+        the training set are left out of the kernels (module docstring; ``DEFAULT_INPUT_FLOOR``
+        is the FT 300's step). None (still the default, until every result in results/ is
+        regenerated with the floor): scale by the training std alone and use all six.
 
-    Attributes set by ``fit``: ``x_mean_``, ``x_scale_``, ``W_train_``, ``D_train_``,
+    Attributes set by ``fit``: ``x_mean_``, ``x_scale_``, ``active_inputs_`` (the wrench
+    components the kernels read), ``W_train_``, ``D_train_``,
     ``regressors_``, ``classifiers_``, ``gpc_train_idx_`` (rows used per classifier),
     ``thetas_`` (the log-hyper-parameters found or given),
     ``fit_warnings_`` (ConvergenceWarnings with the reason they are harmless, or None).
@@ -257,6 +280,7 @@ class MisalignmentModel(BaseEstimator):
         n_jobs: int = 1,
         blas_threads: int | None = 1,
         random_state: int = 0,
+        input_floor: tuple[float, float] | None = None,
     ) -> None:
         self.ard = ard
         self.n_restarts_optimizer = n_restarts_optimizer
@@ -270,6 +294,7 @@ class MisalignmentModel(BaseEstimator):
         self.n_jobs = n_jobs
         self.blas_threads = blas_threads
         self.random_state = random_state
+        self.input_floor = input_floor
 
     # ------------------------------------------------------------------ kernels
     def _check_params(self) -> None:
@@ -289,6 +314,14 @@ class MisalignmentModel(BaseEstimator):
             v = getattr(self, name)
             if v is not None and (int(v) != v or v < 10):
                 raise ValueError(f"{name} must be None or an integer >= 10; got {v!r}")
+        if self.input_floor is not None:
+            try:
+                floor = np.asarray(self.input_floor, dtype=np.float64)
+            except (TypeError, ValueError):
+                floor = np.full(1, np.nan)
+            if floor.shape != (2,) or not np.all(np.isfinite(floor)) or np.any(floor <= 0):
+                raise ValueError("input_floor must be None or two positive numbers "
+                                 f"(force [N], moment [N·m]); got {self.input_floor!r}")
         if self.blas_threads is not None and (
             int(self.blas_threads) != self.blas_threads or self.blas_threads < 1
         ):
@@ -418,11 +451,27 @@ class MisalignmentModel(BaseEstimator):
     def _set_scaler(self, W: np.ndarray) -> None:
         self.x_mean_ = W.mean(axis=0)
         scale = W.std(axis=0)
-        # A constant wrench channel carries no information; avoid dividing by zero.
-        self.x_scale_ = np.where(scale > 1e-12 * max(1.0, float(np.abs(W).max())), scale, 1.0)
+        if self.input_floor is None:  # the old scaling: the training std, every component
+            # A constant wrench channel carries no information; avoid dividing by zero.
+            self.x_scale_ = np.where(scale > 1e-12 * max(1.0, float(np.abs(W).max())), scale,
+                                     1.0)
+            self.active_inputs_ = np.ones(N_WRENCH, dtype=bool)
+            return
+        force_floor, moment_floor = (float(v) for v in self.input_floor)
+        floor = np.array([force_floor] * 3 + [moment_floor] * 3)
+        self.active_inputs_ = scale >= floor
+        if not self.active_inputs_.any():
+            raise ValueError(
+                "every wrench component varies less than input_floor "
+                f"{tuple(self.input_floor)} [N, N·m] over the training set (stds "
+                f"{np.array2string(scale, precision=3)}): nothing a sensor could resolve"
+            )
+        self.x_scale_ = np.maximum(scale, floor)
 
     def _scale(self, W: np.ndarray) -> np.ndarray:
-        return (W - self.x_mean_) / self.x_scale_
+        Xs = (W - self.x_mean_) / self.x_scale_
+        Xs[:, ~self.active_inputs_] = 0.0  # components the training set never resolved
+        return Xs
 
     def _refit(self, gpr_thetas: list[np.ndarray], gpc_thetas: list[np.ndarray]) -> None:
         """Final models on all stored data with fixed hyper-parameters (shared by fit and load)."""

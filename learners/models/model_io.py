@@ -88,8 +88,13 @@ class ConfigHashMismatchError(ModelFileError, ConfigMismatchError):
     """The file was produced under a different configuration than the caller expects."""
 
 
-LAYOUT = NpzLayout(kind="model", keys=FILE_LAYOUT, format_tag=FORMAT_TAG,
-                   schema_version=SCHEMA_VERSION, error=ModelFileError,
+#: Keys a file may lack: files saved before issue 21's input floor read every component.
+OPTIONAL_LAYOUT: dict[str, tuple[str, int]] = {"active_inputs": ("i", 1)}
+#: Parameters added since the first schema, with the value that reproduces older files.
+LEGACY_PARAMS: dict[str, Any] = {"input_floor": None}
+
+LAYOUT = NpzLayout(kind="model", keys=FILE_LAYOUT, optional=OPTIONAL_LAYOUT,
+                   format_tag=FORMAT_TAG, schema_version=SCHEMA_VERSION, error=ModelFileError,
                    mismatch_error=ConfigHashMismatchError)
 
 
@@ -134,13 +139,14 @@ def save_model(
         "params_json": np.array(json.dumps(model.get_params(), sort_keys=True)),
         "kernels_json": np.array(json.dumps(kernels, sort_keys=True)),
         "metadata_json": np.array(meta_json),
+        "active_inputs": np.asarray(model.active_inputs_, dtype=np.int64),
     }
     for a, g in zip(AXES, model.regressors_, strict=True):
         arrays[f"gpr_theta_{a}"] = np.asarray(g.kernel_.theta, dtype=np.float64)
     for i, (a, g) in enumerate(zip(AXES, model.classifiers_, strict=True)):
         arrays[f"gpc_theta_{a}"] = np.asarray(g.kernel_.theta, dtype=np.float64)
         arrays[f"gpc_train_idx_{a}"] = np.asarray(model.gpc_train_idx_[i], dtype=np.int64)
-    assert set(arrays) == set(FILE_LAYOUT)
+    assert set(arrays) == set(FILE_LAYOUT) | set(OPTIONAL_LAYOUT)
 
     return write_npz(path, arrays, compressed=True)
 
@@ -168,6 +174,8 @@ def load_model(
                       stacklevel=3)
 
     params = json_field(arrs, "params_json", path, LAYOUT)
+    if isinstance(params, dict):
+        params = {**{k: v for k, v in LEGACY_PARAMS.items() if k not in params}, **params}
     known = set(model_cls().get_params())
     if set(params) != known:
         raise ModelFileError(
@@ -175,7 +183,7 @@ def load_model(
             f"version of {model_cls.__name__}"
         )
     for k, v in params.items():
-        if k.endswith("_bounds") and isinstance(v, list):
+        if (k.endswith("_bounds") or k == "input_floor") and isinstance(v, list):
             params[k] = tuple(v)
     if n_jobs is not None:
         params["n_jobs"] = n_jobs
@@ -217,6 +225,10 @@ def load_model(
             raise ModelFileError(f"{path}: gpc_train_idx_{a} is invalid")
         gpc_idx.append(idx)
 
+    active = arrs.get("active_inputs", np.ones(N_WRENCH, dtype=np.int64))
+    if active.shape != (N_WRENCH,) or not np.isin(active, (0, 1)).all() or not active.any():
+        raise ModelFileError(f"{path}: active_inputs must be {N_WRENCH} flags, one set at least")
+    model.active_inputs_ = active.astype(bool)
     model.x_mean_ = arrs["x_mean"].astype(np.float64)
     model.x_scale_ = arrs["x_scale"].astype(np.float64)
     model.W_train_ = W.astype(np.float64)

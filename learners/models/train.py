@@ -8,6 +8,8 @@ input the models will see.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import time
 from pathlib import Path
 from typing import Any
@@ -19,7 +21,20 @@ from learners.data.splits import split_indices
 from learners.models.gp import MisalignmentModel
 from learners.runtime.versions import software_versions
 
-__all__ = ["split_indices", "train_model", "save_trained"]
+__all__ = ["split_indices", "train_model", "save_trained", "recipe_digest"]
+
+#: Parameters that change how fast a model is fitted, not what it predicts.
+_SPEED_PARAMS = ("n_jobs", "blas_threads", "random_state")
+
+
+def recipe_digest(**model_params: Any) -> str:
+    """Eight hex digits naming what `train_model` fits with these parameters (the defaults when
+    none are given): a stage store keyed by data alone would otherwise hand back a model
+    trained by an older recipe (the input floor of issue 21 changed every GP's predictions)."""
+    params = {k: v for k, v in MisalignmentModel(**model_params).get_params().items()
+              if k not in _SPEED_PARAMS}
+    text = json.dumps(params, sort_keys=True, default=list)
+    return hashlib.sha256(text.encode()).hexdigest()[:8]
 
 
 def train_model(dataset: Dataset, test_fraction: float = 0.25, seed: int = 0,

@@ -33,7 +33,7 @@ its content and written atomically. A training is shared by every cell whose mod
 (the nominal model of every row of the variants table is trained once):
 
     cells/<config_hash>-seed<S>-n<N>-<plan>/collect.npz   a training: the probes
-                                           /model.npz     and the GP models (`pih train`)
+                                           /model-<recipe>.npz   the GP models (`pih train`)
                                            /eval-<key>.json, .md   a matched cell's evaluation
     cells/<config_hash>-on-<training folder>/eval-<key>.json   a cell trained elsewhere
     cells/<config_hash>-baselines/eval-<key>.json             a config's baselines
@@ -41,9 +41,10 @@ its content and written atomically. A training is shared by every cell whose mod
 
 `config_hash` is `PegInHoleConfig.config_hash()`; `<plan>` is the start of the collection
 plan's fingerprint, which also covers what that hash leaves out (the sensor, which shapes the
-probes); `<key>` fingerprints the config, policies, protocol, episode count and seed. A rerun
-skips every stage whose file is there, so changing the policies or episodes reuses the models;
-a killed run loses at most the chunk of probes (25) or the stage in progress, which the rerun
+probes); `<key>` fingerprints the config, policies, protocol, episode count, seed and GP
+recipe (`learners.models.train.recipe_digest`, also in the model's file name). A rerun skips
+every stage whose file is there, so changing the policies or episodes reuses the models; a
+killed run loses at most the chunk of probes (25) or the stage in progress, which the rerun
 (or Ray's retry of a dead worker's task) picks up from disk.
 
 The aggregate (`aggregate.json`, and `<results>/<stem>.json`, `<STEM>.md`, `fig_<stem>.png`
@@ -315,7 +316,11 @@ class Training:
 
     @property
     def model_file(self) -> str:
-        return "model.json" if self.kind == "contact-filter" else "model.npz"
+        """The model's file, named by the GP recipe: the probes stay valid when the recipe
+        changes, the model and the evaluations that used it do not."""
+        from learners.models.train import recipe_digest
+
+        return "model.json" if self.kind == "contact-filter" else f"model-{recipe_digest()}.npz"
 
 
 @dataclass(frozen=True)
@@ -396,10 +401,14 @@ def expand(spec: SweepSpec) -> list[Cell]:
         raise SweepSpecError(f"{spec.source}: {'set' if spec.set else 'config'}: "
                              f"{_one_line(exc)}") from None
 
-    def stem(config_dict: dict[str, Any], policies: tuple[str, ...]) -> str:
+    def stem(config_dict: dict[str, Any], policies: tuple[str, ...],
+             training: Training | None = None) -> str:
+        model = {} if training is None or training.kind != "gp" else {
+            "model": training.model_file}  # a new GP recipe is a new evaluation
         return "eval-" + _digest(
             {"config": config_dict, "policies": policies, "protocol": spec.protocol,
-             "episodes": episodes, "seed": spec.eval_seed, "protocols": asdict(protocols)}, 12)
+             "episodes": episodes, "seed": spec.eval_seed, "protocols": asdict(protocols),
+             **model}, 12)
 
     kind = "contact-filter" if spec.policies[0] in FILTER_POLICIES else "gp"
     cells = []
@@ -427,7 +436,8 @@ def expand(spec: SweepSpec) -> list[Cell]:
                                   else f"{config_hash}-on-{training.folder}")
                         cells.append(Cell(preset, grid_set, train, seed, probes, config_dict,
                                           config_hash, folder,
-                                          stem(config_dict, spec.policies), spec.policies,
+                                          stem(config_dict, spec.policies, training),
+                                          spec.policies,
                                           spec.protocol, episodes, spec.eval_seed, training))
             if spec.baselines:
                 cells.append(Cell(preset, grid_set, "none", None, None, config_dict,

@@ -166,7 +166,7 @@ def table_cells(spec: SweepSpec, root: Path) -> tuple[dict[str, dict[str, Any]],
             row[name] = summary
         if cell.training is not None:
             folder = root / "cells" / cell.training.folder
-            models[(variant, training)] = folder / "model.npz"
+            models[(variant, training)] = folder / cell.training.model_file
             if cell.train == MATCHED:
                 datasets[variant] = folder / "collect.npz"
     return cells, models, datasets
