@@ -605,7 +605,9 @@ def sensor_study(
         from learners.studies.sensor_robustness import write_report
 
         write_report(aggregate, results, command)
-    typer.echo(f"wrote {results / 'SENSOR_ROBUSTNESS.md'}")
+    from learners.reporting.results_readme import write_results_readme
+
+    typer.echo(f"wrote {results / 'SENSOR_ROBUSTNESS.md'}, {write_results_readme(results)}")
 
 
 @app.command()

@@ -137,10 +137,10 @@ def test_killed_sweep_command_restarted_recomputes_nothing_finished(
     proc = subprocess.Popen(command, cwd=ROOT, start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 240  # a wait limit, not a timing target: shared cores
         while not (out / "cells").exists() or not _finished_cells(out):
             assert proc.poll() is None, proc.stderr.read().decode() if proc.stderr else ""
-            assert time.monotonic() < deadline, "no cell finished within 60 s"
+            assert time.monotonic() < deadline, "no cell finished within 240 s"
             time.sleep(0.1)
         os.killpg(proc.pid, signal.SIGKILL)  # the command, its Ray and the cell workers
         proc.wait()

@@ -49,6 +49,9 @@ def render(results: Path) -> str:
     if table is not None:
         lines += contact_filter_section(table, _load(results / "contact_filter_ablation.json"),
                                         _load(results / "contact_filter_extrapolation.json"))
+    sensor = _load(results / "sensor_robustness.json")
+    if sensor is not None:
+        lines += sensor_section(sensor)
     efficiency = _load(results / "sample_efficiency.json")
     if efficiency is not None:
         lines += sample_efficiency_section(efficiency)
@@ -112,6 +115,39 @@ def contact_filter_section(table: dict[str, Any], ablation: dict[str, Any] | Non
                 _cell(by[(preset, p)]) if (preset, p) in by else "–" for p in policies) + " |")
         lines.append("")
     return lines
+
+
+def sensor_section(aggregate: dict[str, Any]) -> list[str]:
+    """The GPs under every sensor preset, trained the old way and with the input floor
+    (`pih sensor-study`'s sensor_robustness.json)."""
+    s = aggregate["settings"]
+    rows = [r for r in aggregate["rows"] if r["axis"] == "preset"]
+    presets = list(dict.fromkeys(r["condition"] for r in rows))
+    by = {(r["condition"], r["policy"]): r for r in rows}
+    policies = ["analytic", "gp-sign (std)", "gp-sign (floor)", "gp-regression (std)",
+                "gp-regression (floor)"]
+
+    def cell(r: dict[str, Any]) -> str:
+        lo, hi = r["wilson95"]
+        return f"{r['successes']}/{r['episodes']} [{lo:.2f}, {hi:.2f}]"
+
+    lines = ["## The GPs under a real sensor", "",
+             "`pih sensor-study` (`SENSOR_ROBUSTNESS.md`, `fig_sensor_robustness.png`): gp-sign "
+             f"and gp-regression trained on {s['probes']} noise-free nominal probes, with the "
+             "inputs scaled by their training std (**std**, the scaling every other GP number "
+             "here still uses) or by the std with a floor of 0.01 N and 0.001 N·m, leaving out "
+             "components that vary less (**floor**), evaluated under each sensor preset "
+             "(known-location, hover start, fast contact model):", "",
+             "| preset | " + " | ".join(policies) + " |", "|---|" + "---|" * len(policies)]
+    for preset in presets:
+        lines.append(f"| {preset} | " + " | ".join(
+            cell(by[(preset, p)]) if (preset, p) in by else "–" for p in policies) + " |")
+    for policy in ("gp-sign (floor)", "gp-regression (floor)"):
+        low = [p for p in presets if (p, policy) in by
+               and by[(p, policy)]["success_rate"] < TARGET_RATE]
+        lines += ["", f"- {policy}: {TARGET_RATE:.1%} or more under "
+                  + ("every preset." if not low else f"every preset but {', '.join(low)}.")]
+    return [*lines, ""]
 
 
 def write_results_readme(results: Path) -> Path:
