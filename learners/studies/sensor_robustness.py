@@ -132,6 +132,8 @@ def input_report(data_path: Path, seed: int) -> dict[str, Any]:
     for a component left out) and the held-out metrics with each read component removed
     (held at its training mean, so the floor leaves it out; the hyper-parameters re-searched).
     """
+    from sklearn.exceptions import ConvergenceWarning
+
     from learners.data.collect import load_dataset
     from learners.data.splits import split_indices
     from learners.models.gp import MisalignmentModel
@@ -141,10 +143,16 @@ def input_report(data_path: Path, seed: int) -> dict[str, Any]:
     W, D = dataset.wrench[mask], dataset.offset[mask]
     train, test = split_indices(len(W), 0.25, seed)
 
-    def fit(Wx: np.ndarray) -> tuple[MisalignmentModel, dict[str, float]]:
-        model = MisalignmentModel(random_state=seed, **SCALINGS["floor"]).fit(Wx[train],
-                                                                             D[train])
-        return model, model.evaluate(Wx[test], D[test])
+    def fit(Wx: np.ndarray) -> tuple[MisalignmentModel, dict[str, Any]]:
+        # With the component that carries an axis removed, that axis's GPs have nothing left to
+        # read and their amplitudes fall to the lower bound: such warnings are the finding, so
+        # they are counted into the report instead of printed.
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", ConvergenceWarning)
+            model = MisalignmentModel(random_state=seed, **SCALINGS["floor"]).fit(Wx[train],
+                                                                                 D[train])
+        unexplained = [str(w.message) for w in caught if "unexplained" in str(w.message)]
+        return model, {**model.evaluate(Wx[test], D[test]), "unexplained_warnings": unexplained}
 
     full, metrics = fit(W)
     scales = {}
@@ -315,11 +323,27 @@ def _inputs_section(inputs: dict[str, Any]) -> list[str]:
     for name, values in inputs["length_scales"].items():
         out.append(f"| {name} length scale | " + " | ".join(
             "–" if v is None else f"{v:.3g}" for v in values) + " |")
-    out += ["", "| removed | sign accuracy x, y | RMSE x, y (mm) |", "|---|---|---|"]
+    out += ["", "| removed | sign accuracy x, y | RMSE x, y (mm) | fit warnings |",
+            "|---|---|---|---|"]
     for name, m in [("nothing", inputs["full"]), *inputs["removed"].items()]:
+        found = m.get("unexplained_warnings", [])
         out.append(f"| {name} | {m['sign_acc_x']:.3f}, {m['sign_acc_y']:.3f} | "
-                   f"{1e3 * m['rmse_x']:.2f}, {1e3 * m['rmse_y']:.2f} |")
+                   f"{1e3 * m['rmse_x']:.2f}, {1e3 * m['rmse_y']:.2f} | "
+                   f"{_warning_summary(found)} |")
     return out
+
+
+def _warning_summary(messages: Sequence[str]) -> str:
+    """'none', or which GPs hit which bound (the removal fits' expected collapse)."""
+    if not messages:
+        return "none"
+    parts = []
+    for m in messages:
+        model = m.split("]")[0].lstrip("[")
+        what = "amplitude" if "constant_value" in m else "length scale"
+        bound = "lower" if "lower bound" in m else "upper"
+        parts.append(f"{model} {what} at its {bound} bound")
+    return "; ".join(dict.fromkeys(parts))
 
 
 def figure(aggregate: dict[str, Any], path: Path) -> None:
@@ -330,7 +354,7 @@ def figure(aggregate: dict[str, Any], path: Path) -> None:
 
     ft = aggregate["settings"]["ft300"]
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
-    styles = {"analytic": ("k", "-"), "gp-sign (std)": ("tab:blue", ":"),
+    styles = {"analytic": ("k", "--"), "gp-sign (std)": ("tab:blue", ":"),
               "gp-sign (floor)": ("tab:blue", "-"), "gp-regression (std)": ("tab:orange", ":"),
               "gp-regression (floor)": ("tab:orange", "-")}
     for ax, axis, xlabel in (
@@ -344,7 +368,8 @@ def figure(aggregate: dict[str, Any], path: Path) -> None:
             if not pts:
                 continue
             x, y, lo, hi = (np.array(v) for v in zip(*pts, strict=True))
-            ax.plot(x, 100 * y, line, color=color, marker="o", ms=3, label=policy)
+            ax.plot(x, 100 * y, line, color=color, marker="o", ms=3, label=policy,
+                    zorder=3 if policy == "analytic" else 2)
             ax.fill_between(x, 100 * lo, 100 * hi, color=color, alpha=0.08)
         ax.set_xlabel(xlabel)
         if axis == "step":
