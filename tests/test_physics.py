@@ -127,3 +127,33 @@ def test_ring_polygon_stays_within_25_um_of_the_circle() -> None:
     g = PegInHoleConfig().geometry
     assert polygon_radius_error_m(g.hole_radius_m, g.ring_segments) < 25e-6
     assert polygon_radius_error_m(g.hole_radius_m, 40) > 25e-6  # why N >= 48
+
+
+# Offsets of the nominal 1,200-probe collection (seed 0) whose probes kept the most lateral
+# force; the sliver is a few µm wide, so they are given to full precision.
+LANDING_ARTEFACT_OFFSETS = [(-0.009180529521276107, -0.009669447289429419),
+                            (0.007377085886946388, 0.0026813995869488655),
+                            (-0.004112724849522405, -0.0016016233759484997)]
+
+
+def test_a_contact_margin_removes_the_landing_artefact() -> None:
+    """At these offsets the peg's face lands across a seam between two convex wall wedges at
+    the bore's edge; with no margin, the first contact tick resolves that few-µm sliver with a
+    horizontal normal (tangential to the rim, 3-8 µm deep), kicks the peg sideways and friction
+    freezes 0.08-0.09 N of lateral force, and shifts the moments by up to 3.6 mN·m (1.8 % of
+    1,193 nominal probes keep more than 0.03 N). A flat face on a flat plate has no such force.
+    With a 20 µm margin the contact forms before the parts overlap, so the normal is the
+    plate's and the lateral force that of a clean landing (< 2 mN). The default still has the
+    artefact: removing it changes every probe's physics slightly, so it comes with the
+    regeneration of results/."""
+    from peg_env.config import build_config
+
+    lateral = {}
+    for margin in (0.0, 2e-5):
+        env = PegInHoleEnv(build_config({}, approach__mode="hover", contact__margin_m=margin))
+        results = [run_probe(env, offset) for offset in LANDING_ARTEFACT_OFFSETS]
+        env.close()
+        assert all(r.converged and not r.inserted for r in results)
+        lateral[margin] = [float(np.hypot(*r.wrench[:2])) for r in results]
+    assert max(lateral[0.0]) > 0.05, lateral  # the artefact, measured in the default model
+    assert max(lateral[2e-5]) < 2e-3, lateral
