@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -674,6 +675,13 @@ ContactModelOption = Annotated[str, typer.Option(
 ApproachOption = Annotated[str, typer.Option(
     help="How episodes start: hover (default; at rest at the hover pose) or dmp (after the "
          "DMP approach, the same every episode).")]
+MemoryOption = Annotated[str, typer.Option(
+    help="What the agent remembers over an episode: none (the last wrench only), correction "
+         "(episode.observe_correction: the accumulated correction and probe index appended to "
+         "the observation), stack (the last --history (wrench, action) pairs, zero-padded at "
+         "the episode's start) or lstm (sb3-contrib RecurrentPPO, MlpLstmPolicy; ppo only).")]
+HistoryOption = Annotated[int, typer.Option(
+    min=1, max=64, help="With --memory stack: (wrench, action) pairs the agent sees.")]
 HpOption = Annotated[list[str] | None, typer.Option(
     "--hp", help="Override a hyper-parameter, KEY=VALUE (YAML value), e.g. --hp "
                  "learning_rate=3e-4 --hp net_arch=[256,256]; defaults in learners/models/rl.py "
@@ -737,6 +745,8 @@ def train_rl_command(
     = 500,
     contact_model: ContactModelOption = "fast",
     approach: ApproachOption = "hover",
+    memory: MemoryOption = "none",
+    history: HistoryOption = 4,
     hp: HpOption = None,
     config: ConfigOption = None,
     set_: SetOption = None,
@@ -756,8 +766,9 @@ def train_rl_command(
 
     from learners.models.rl import RLError, RLSettings, read_run, train_rl
 
-    out = out or Path(f"runs/rl-{algo}")
-    settings = RLSettings(algo, seed, workers, checkpoint_every, _hyperparameters(hp))
+    out = out or Path(f"runs/rl-{algo}" + ("" if memory == "none" else f"-{memory}"))
+    settings = RLSettings(algo, seed, workers, checkpoint_every, _hyperparameters(hp), memory,
+                          history)
     try:
         settings.check(probes)
         before = read_run(out)
@@ -789,6 +800,8 @@ def train_rl_command(
                    f"probes/s while training, {workers} worker(s)); {run.probes_done} in total")
     sets = [f"--set model={contact_model}", f"--set mode={approach}", *(f"--set {p}" for p in
                                                                         set_ or [])]
+    if memory == "correction":
+        sets.append("--set observe_correction=true")
     typer.echo(f"wrote {run.policy_path}; evaluate with: pih evaluate --policy rl --model {out}"
                + (f" --config {config}" if config else "") + " " + " ".join(sets))
 
@@ -821,6 +834,18 @@ def rl_study_command(
              "a preset.")] = None,
     contact_model: ContactModelOption = "fast",
     approach: ApproachOption = "hover",
+    memory: Annotated[list[str] | None, typer.Option(
+        help="Memories, e.g. --memory none stack lstm (default none): none, correction, stack, "
+             "lstm (see pih train-rl --help; lstm runs with ppo only). Every algorithm with "
+             "every memory.")] = None,
+    history: HistoryOption = 4,
+    tuned: Annotated[Path | None, typer.Option(
+        help="Hyper-parameters from a search (results/rl_search.json of pih rl-search): each "
+             "method trains with its winner (--hp on top).", exists=True, dir_okay=False)]
+    = None,
+    report_only: Annotated[bool, typer.Option(
+        help="Train nothing: evaluate and report what the run folders have committed (runs "
+             "short of --probes are marked partial in RL.md).")] = False,
     hp: HpOption = None,
     config: ConfigOption = None,
     set_: SetOption = None,
@@ -834,36 +859,149 @@ def rl_study_command(
     success per method and seed), fig_rl_vs_gp.png and rl_study.json into RESULTS.
     """
     resolved = _rl_config(config, set_, contact_model, approach)
-    from learners.models.rl import RLError
+    from learners.models.rl import MEMORIES, RLError
     from learners.runtime.stages import Stages
-    from learners.studies.rl_study import run_rl_study
+    from learners.studies.rl_study import method_name, run_rl_study, study_methods
 
-    # `--seeds 0 1 2 --algo sac ppo`: click leaves 1, 2 and ppo as extra arguments
+    # `--seeds 0 1 2 --algo sac ppo --memory none stack`: click leaves 1, 2, ppo and stack as
+    # extra arguments
     extra_seeds = [int(a) for a in ctx.args if a.isdigit()]
     extra_algos = [a for a in ctx.args if a in ("sac", "ppo")]
-    unexpected = [a for a in ctx.args if not a.isdigit() and a not in ("sac", "ppo")]
+    extra_memories = [a for a in ctx.args if a in MEMORIES]
+    unexpected = [a for a in ctx.args if not a.isdigit() and a not in ("sac", "ppo", *MEMORIES)]
     if unexpected:
         raise typer.BadParameter(f"unexpected arguments {unexpected}")
     chosen_seeds = [*(seeds if seeds is not None else ([] if extra_seeds else [0, 1, 2])),
                     *extra_seeds]
     algos = [*(algo or ([] if extra_algos else ["sac"])), *extra_algos]
-    hyperparameters = _hyperparameters(hp)
-    command = " ".join(["pih rl-study", *(f"--algo {a}" for a in algos), "--seeds",
-                        *map(str, chosen_seeds), f"--probes {probes}",
+    memories = [*(memory or ([] if extra_memories else ["none"])), *extra_memories]
+    bad = [m for m in memories if m not in MEMORIES]
+    if bad:
+        raise typer.BadParameter(f"memory must be one of {MEMORIES}, got {bad}")
+    overrides = _hyperparameters(hp)
+    winners: dict[str, Any] = {}
+    if tuned is not None:
+        winners = {k: v for k, v in json.loads(tuned.read_text(encoding="utf-8")).get(
+            "winners", {}).items() if v}
+    hyperparameters = {}
+    for a, m in study_methods(algos, memories, history):
+        name = method_name(a, m, history)
+        hyperparameters[name] = {**winners.get(name, {}), **overrides}
+    command = " ".join(["pih rl-study", *(f"--algo {a}" for a in algos),
+                        *(f"--memory {m}" for m in memories if memories != ["none"]),
+                        *([f"--history {history}"] if "stack" in memories else []),
+                        "--seeds", *map(str, chosen_seeds), f"--probes {probes}",
                         f"--eval-every {eval_every}", f"--workers {workers}",
                         f"--contact-model {contact_model}", f"--approach {approach}",
+                        *([f"--tuned {tuned}"] if tuned else []),
+                        *([f"--sample-efficiency {sample_efficiency}"]
+                          if sample_efficiency else []),
                         *(f"--hp {p}" for p in hp or []),
                         *([f"--config {config}"] if config else []),
-                        *(f"--set {p}" for p in set_ or [])])
+                        *(f"--set {p}" for p in set_ or []),
+                        *([f"--out {out}"] if out != Path("runs/rl") else [])])
     progress = _ProgressBars(leave=False)
     stages = Stages(typer.echo, progress)
     with _command_errors((RLError,), "interrupted; finished checkpoints and evaluations are "
                          "kept: rerun the same command to continue", progress):
         study = run_rl_study(out, results, algos, chosen_seeds, probes, eval_every, workers,
-                             episodes, eval_seed, resolved, {a: hyperparameters for a in algos},
-                             sample_efficiency, config, command, stages, progress)
+                             episodes, eval_seed, resolved, hyperparameters,
+                             sample_efficiency, config, command, stages, progress,
+                             memories=memories, history=history, report_only=report_only)
     typer.echo(f"wrote {results / 'RL.md'}, fig_rl_vs_gp.png and rl_study.json "
-               f"({len(study['algos'])} algorithm(s) × {len(study['seeds'])} seed(s))")
+               f"({len(study['methods'])} method(s) × {len(study['seeds'])} seed(s))")
+
+
+@app.command("rl-search")
+def rl_search_command(
+    algo: Annotated[str, typer.Option(help="sac or ppo.")] = "sac",
+    memory: MemoryOption = "none",
+    history: HistoryOption = 4,
+    trials: Annotated[int, typer.Option(
+        min=1, help="Finished trials to reach (a rerun continues up to it).")] = 30,
+    probes: Annotated[int, typer.Option(
+        min=2, help="Training probes per trial (even for sac, a multiple of 1000 for ppo; a "
+                    "checkpoint halfway).")] = 2000,
+    episodes: Annotated[int, typer.Option(
+        min=1, help="Held-out known-location episodes scoring each trial.")] = 50,
+    eval_seed: Annotated[int, typer.Option(
+        help="Seed of the held-out episodes (not the study's 1000).")] = 2000,
+    seed: Annotated[int, typer.Option(min=0, help="Training seed of every trial.")] = 0,
+    sampler_seed: Annotated[int, typer.Option(min=0, help="Seed of the TPE sampler.")] = 0,
+    out: Annotated[Path, typer.Option(
+        help="Search folder (OUT/METHOD: optuna.db, trials/); a rerun resumes it.")]
+    = Path("runs/rl-search"),
+    results: Annotated[Path, typer.Option(
+        help="Folder for rl_search.json and RL_SEARCH.md (every method searched under "
+             "OUT).")] = Path("results"),
+    report_only: Annotated[bool, typer.Option(
+        help="Run no trial: write RESULTS/rl_search.json and RL_SEARCH.md from what OUT holds "
+             "(a search short of --trials is marked partial).")] = False,
+    contact_model: ContactModelOption = "fast",
+    approach: ApproachOption = "hover",
+    config: ConfigOption = None,
+    set_: SetOption = None,
+) -> None:
+    """Search an RL method's hyper-parameters with Optuna (TPE), resumably.
+
+    Each trial trains `pih train-rl` on a fixed probe budget with the method's seed and is
+    scored by its final actor's success on held-out episodes. Searched: learning rate, batch,
+    network width, gamma, target entropy (SAC) or entropy coefficient, rollout, epochs and GAE
+    lambda (PPO), updates per probe (SAC), reward scale, and the LSTM width (lstm). The study
+    is an Optuna SQLite storage under OUT; a killed search rerun with the same command reruns
+    the trial in progress from its checkpoint and asks what an uninterrupted search would. The
+    space, every trial and the winners go to RESULTS/rl_search.json and RL_SEARCH.md; train
+    with the winners by `pih rl-study --tuned RESULTS/rl_search.json`.
+    """
+    resolved = _rl_config(config, set_, contact_model, approach)
+    try:
+        import optuna  # noqa: F401
+    except ImportError:
+        raise typer.BadParameter("this command needs optuna: pip install -e \".[rl]\"") \
+            from None
+    from learners.models.rl import RLError
+    from learners.studies.rl_search import (
+        SearchError,
+        check_search,
+        run_search,
+        write_search_report,
+    )
+
+    try:
+        check_search(algo, memory, probes, trials, episodes)
+    except SearchError as exc:
+        raise typer.BadParameter(str(exc)) from exc
+    command = " ".join(["pih rl-search", f"--algo {algo}", f"--memory {memory}",
+                        *([f"--history {history}"] if memory == "stack" else []),
+                        f"--trials {trials}", f"--probes {probes}", f"--episodes {episodes}",
+                        f"--eval-seed {eval_seed}", f"--seed {seed}",
+                        f"--sampler-seed {sampler_seed}", f"--contact-model {contact_model}",
+                        f"--approach {approach}", *([f"--config {config}"] if config else []),
+                        *(f"--set {p}" for p in set_ or []),
+                        *([f"--out {out}"] if out != Path("runs/rl-search") else [])])
+    with _command_errors((RLError, SearchError), "interrupted; finished trials are kept and "
+                         "the trial in progress resumes from its checkpoint: rerun the same "
+                         "command to continue"):
+        if report_only:
+            from learners.studies.rl_search import method_folder, method_name, method_summary
+
+            folder = method_folder(out, method_name(algo, memory, history))
+            if not (folder / "search.json").is_file():
+                raise SearchError(f"{folder} holds no search")
+            summary = method_summary(folder)
+        else:
+            summary = run_search(out, algo, memory, history, trials, probes, episodes,
+                                 eval_seed, seed, sampler_seed, resolved, log=typer.echo)
+        paths = write_search_report(out, results, target=trials, command=command)
+    best = summary["best"]
+    if best is None:
+        typer.echo(f"{summary['method']}: no finished trial yet")
+        typer.echo(f"wrote {paths['json']} and {paths['md']}")
+        return
+    typer.echo(f"{summary['method']}: {summary['finished']} trials; best trial "
+               f"{best['number']} ({best['successes']}/{best['episodes']}): "
+               f"{best['hyperparameters']}")
+    typer.echo(f"wrote {paths['json']} and {paths['md']}")
 
 
 @app.command()

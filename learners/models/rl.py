@@ -19,6 +19,15 @@ A run folder holds
 - `policies/policy_NNNNNNNN.npz`: the exported actor after NNNNNNNN probes (0: untrained), one
   per checkpoint, pickle-free (`learners.models.rl_policy`); `policy.npz`: the latest.
 
+Memory (`RLSettings.memory`, issue 23): "none" (the last wrench only, as before), "correction"
+(the env's `episode.observe_correction`: accumulated correction and probe index appended),
+"stack" (`HistoryStack`: the last `history` (observation, action) pairs) or "lstm"
+(sb3-contrib's RecurrentPPO with MlpLstmPolicy; PPO only). All four export to `policy.npz`.
+
+For SAC every checkpoint also writes `diagnostics/diag_NNNNNNNN.json` (`sac_diagnostics`):
+the critic's Q against the discounted returns observed in the replay buffer, the entropy
+coefficient, the actor's spread and saturation, and what the buffer holds.
+
 Training runs in segments that end at multiples of `checkpoint_every` probes (and at the
 requested total). Each segment starts from the same state whether it follows the previous one
 in memory or is loaded from its checkpoint: all random generators are reseeded from (seed,
@@ -49,6 +58,7 @@ from learners.models.rl_policy import (
     ALGOS,
     OUTPUTS,
     POLICY_FILE,
+    HistoryBuffer,
     MLPActor,
     action_bounds,
     config_differences,
@@ -65,6 +75,8 @@ RUN_SCHEMA_VERSION = 1
 STATE_FILE = "state.json"
 CONTACT_MODELS = ("fast", "reference")
 APPROACH_MODES = ("hover", "dmp")
+MEMORIES = ("none", "correction", "stack", "lstm")
+DIAGNOSTICS_DIR = "diagnostics"
 
 # Defaults per algorithm. SAC: SB3's learning rate and batch, small nets (a 6-D wrench in, 2
 # actions out), 2 gradient updates per probe (a probe, ~50 ms of simulation, costs far more
@@ -82,6 +94,28 @@ HYPERPARAMETERS: dict[str, dict[str, Any]] = {
             "batch_size": 100, "n_epochs": 10, "gamma": 0.99, "gae_lambda": 0.95,
             "clip_range": 0.2, "ent_coef": 0.0},
 }
+# Keys added after runs were committed without them (issue 23), at values that reproduce those
+# runs exactly: a run folder that lacks them continues as if it had them. target_entropy -2 is
+# SB3's "auto" (minus the action dimension); reward_scale 1 leaves the env's reward as it is.
+# max_probes_terminal 0: the env's max_probes ending is a truncation, which SB3 bootstraps
+# (the learner values the state as if the episode went on); 1: the learner sees it as the
+# terminal state it is for the task (`MaxProbesTerminal`).
+ADDED_HYPERPARAMETERS: dict[str, dict[str, Any]] = {
+    "sac": {"target_entropy": -2.0, "reward_scale": 1.0, "max_probes_terminal": 0},
+    "ppo": {"reward_scale": 1.0, "max_probes_terminal": 0},
+}
+for _algo, _added in ADDED_HYPERPARAMETERS.items():
+    HYPERPARAMETERS[_algo].update(_added)
+# RecurrentPPO (memory "lstm"): PPO's keys and the LSTM's width (one layer, under net_arch).
+LSTM_HYPERPARAMETERS: dict[str, Any] = {"lstm_hidden_size": 64}
+
+
+def hyperparameter_defaults(algo: str, memory: str = "none") -> dict[str, Any]:
+    """The defaults of `algo` (with the LSTM's width for memory "lstm")."""
+    out = dict(HYPERPARAMETERS[algo])
+    if memory == "lstm":
+        out.update(LSTM_HYPERPARAMETERS)
+    return out
 
 
 class RLError(ValueError):
@@ -106,30 +140,82 @@ class FixedObservationScale(gym.ObservationWrapper):
         return (np.asarray(observation, dtype=np.float64) / self.scale).astype(np.float32)
 
 
-def wrap_for_training(env: PegInHoleEnv) -> gym.Env:
+class HistoryStack(gym.Wrapper):
+    """The observation as the last `k` (observation, unit action) pairs, oldest first,
+    zero-padded at the episode's start (`learners.models.rl_policy.HistoryBuffer`, which the
+    exported actor runs too). Sits on the scaled observation and the unit action."""
+
+    def __init__(self, env: gym.Env, k: int) -> None:
+        super().__init__(env)
+        dim = int(np.prod(env.observation_space.shape))
+        self.buffer = HistoryBuffer(k, dim, dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self.buffer.size,),
+                                            dtype=np.float32)
+
+    def reset(self, **kwargs: Any) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        return self.buffer.reset(obs), info
+
+    def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return self.buffer.push(action, obs), reward, terminated, truncated, info
+
+
+class MaxProbesTerminal(gym.Wrapper):
+    """The end of an episode by `episode.max_probes` reported as terminated (not truncated),
+    so the learner does not bootstrap past the probe budget: for the task the episode is
+    over there (the env keeps the Gymnasium convention, a limit truncates)."""
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if truncated and not terminated and info.get("failure") == "max_probes":
+            terminated, truncated = True, False
+        return obs, reward, terminated, truncated, info
+
+
+class ScaledReward(gym.RewardWrapper):
+    """The env's reward times a constant (a searched hyper-parameter); the episode monitor sits
+    inside it, so logged returns stay the env's."""
+
+    def __init__(self, env: gym.Env, scale: float) -> None:
+        super().__init__(env)
+        self.scale = float(scale)
+
+    def reward(self, reward: float) -> float:
+        return float(reward) * self.scale
+
+
+def wrap_for_training(env: PegInHoleEnv, history: int = 0) -> gym.Env:
     """Actions in [-1, 1] (rescaled to the env's ±max_action_m), wrench divided by
-    `observation_scale` of the env's configuration."""
+    `observation_scale` of the env's configuration; with `history`, the last `history`
+    (observation, action) pairs (`HistoryStack`)."""
     config = env.unwrapped.config
     low, high = action_bounds(config)
     assert np.allclose(low, env.action_space.low) and np.allclose(high, env.action_space.high)
     unit = np.ones(2, dtype=np.float32)
-    return FixedObservationScale(RescaleAction(env, -unit, unit), observation_scale(config))
+    wrapped = FixedObservationScale(RescaleAction(env, -unit, unit), observation_scale(config))
+    return HistoryStack(wrapped, history) if history else wrapped
 
 
-def make_training_env(config_dict: dict[str, Any]) -> gym.Env:
+def make_training_env(config_dict: dict[str, Any], history: int = 0,
+                      reward_scale: float = 1.0, max_probes_terminal: bool = False) -> gym.Env:
     """One wrapped env with SB3's episode monitor (top-level, so worker processes can build
     it from a plain dict)."""
     from stable_baselines3.common.monitor import Monitor
 
-    return Monitor(wrap_for_training(PegInHoleEnv(build_config(config_dict))))
+    env: gym.Env = wrap_for_training(PegInHoleEnv(build_config(config_dict)), history)
+    env = Monitor(MaxProbesTerminal(env) if max_probes_terminal else env)
+    return env if reward_scale == 1.0 else ScaledReward(env, reward_scale)
 
 
-def make_vec_env(config: PegInHoleConfig, workers: int) -> Any:
+def make_vec_env(config: PegInHoleConfig, workers: int, history: int = 0,
+                 reward_scale: float = 1.0, max_probes_terminal: bool = False) -> Any:
     """`workers` envs: in this process for 1, else one spawned process each (no MuJoCo state
     inherited via fork)."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    fns = [partial(make_training_env, config.to_dict()) for _ in range(workers)]
+    fns = [partial(make_training_env, config.to_dict(), history, reward_scale,
+                   max_probes_terminal) for _ in range(workers)]
     return DummyVecEnv(fns) if workers == 1 else SubprocVecEnv(fns, start_method="spawn")
 
 
@@ -156,12 +242,21 @@ class RLSettings:
     workers: int = 1
     checkpoint_every: int = 500
     hyperparameters: dict[str, Any] = field(default_factory=dict)
+    memory: str = "none"
+    history: int = 4  # memory "stack": (observation, action) pairs the agent sees
 
     def resolved(self) -> dict[str, Any]:
         """The algorithm's defaults with the overrides applied, checked."""
         if self.algo not in ALGOS:
             raise RLError(f"algo must be one of {ALGOS}, got {self.algo!r}")
-        defaults = HYPERPARAMETERS[self.algo]
+        if self.memory not in MEMORIES:
+            raise RLError(f"memory must be one of {MEMORIES}, got {self.memory!r}")
+        if self.memory == "lstm" and self.algo != "ppo":
+            raise RLError("memory 'lstm' is RecurrentPPO (sb3-contrib): use it with algo ppo")
+        if self.memory == "stack" and (isinstance(self.history, bool) or not isinstance(
+                self.history, int) or not 1 <= self.history <= 64):
+            raise RLError(f"history must be an integer from 1 to 64, got {self.history!r}")
+        defaults = hyperparameter_defaults(self.algo, self.memory)
         unknown = sorted(set(self.hyperparameters) - set(defaults))
         if unknown:
             raise RLError(f"unknown {self.algo} hyper-parameters {unknown}; expected some of "
@@ -170,6 +265,18 @@ class RLSettings:
         for key, value in self.hyperparameters.items():
             out[key] = _coerce_hyperparameter(key, value, defaults[key])
         return out
+
+    @property
+    def stack(self) -> int:
+        """Pairs in the observation (0: no history)."""
+        return self.history if self.memory == "stack" else 0
+
+    def env_config(self, config: PegInHoleConfig) -> PegInHoleConfig:
+        """The configuration the agent trains in: memory "correction" turns on
+        `episode.observe_correction`."""
+        if self.memory == "correction" and not config.episode.observe_correction:
+            return config.replace(observe_correction=True)
+        return config
 
     def check(self, probes: int | None = None) -> dict[str, Any]:
         """Validate everything up front; returns the resolved hyper-parameters."""
@@ -204,8 +311,15 @@ class RLSettings:
                 else f"one step of each of the {self.workers} workers")
 
     def to_dict(self) -> dict[str, Any]:
-        return {"algo": self.algo, "seed": self.seed, "workers": self.workers,
-                "checkpoint_every": self.checkpoint_every, "hyperparameters": self.resolved()}
+        """What the run records (memory only when there is one, so memoryless runs committed
+        before it continue unchanged)."""
+        out = {"algo": self.algo, "seed": self.seed, "workers": self.workers,
+               "checkpoint_every": self.checkpoint_every, "hyperparameters": self.resolved()}
+        if self.memory != "none":
+            out["memory"] = self.memory
+        if self.stack:
+            out["history"] = self.history
+        return out
 
 
 def _coerce_hyperparameter(key: str, value: Any, default: Any) -> Any:
@@ -215,6 +329,15 @@ def _coerce_hyperparameter(key: str, value: Any, default: Any) -> Any:
             raise RLError(f"{key} must be a non-empty list of positive layer widths, "
                           f"got {value!r}")
         return [int(v) for v in value]
+    if isinstance(default, float) and key == "target_entropy":  # any finite number
+        if isinstance(value, bool) or not isinstance(value, int | float) or \
+                not np.isfinite(value):
+            raise RLError(f"{key} must be a finite number, got {value!r}")
+        return float(value)
+    if key == "max_probes_terminal":
+        if value not in (0, 1) or isinstance(value, float) and not float(value).is_integer():
+            raise RLError(f"{key} must be 0 or 1 (or false / true), got {value!r}")
+        return int(value)
     if isinstance(default, int):
         if isinstance(value, bool) or not isinstance(value, int | float) or int(value) != value \
                 or value < (0 if key == "learning_starts" else 1):
@@ -233,38 +356,67 @@ def segment_seed(seed: int, probes_done: int) -> int:
 
 # -- models ------------------------------------------------------------------------------------
 
-def _algorithm(algo: str) -> type:
+SB3_CONTRIB_EXTRA = ("memory 'lstm' needs sb3-contrib (RecurrentPPO): pip install -e "
+                     "\".[rl]\"")
+
+
+def _algorithm(algo: str, memory: str = "none") -> type:
     from stable_baselines3 import PPO, SAC
 
+    if memory == "lstm":
+        try:
+            from sb3_contrib import RecurrentPPO
+        except ImportError:
+            raise RLError(SB3_CONTRIB_EXTRA) from None
+        return RecurrentPPO
     return SAC if algo == "sac" else PPO
 
 
 def new_model(settings: RLSettings, env: Any) -> Any:
     """A fresh SB3 model on `env`, its networks initialised from `settings.seed`."""
     hp = settings.resolved()
-    common = {"policy": "MlpPolicy", "env": env, "seed": settings.seed, "device": "cpu",
+    policy_kwargs: dict[str, Any] = {"net_arch": list(hp["net_arch"])}
+    if settings.memory == "lstm":
+        policy_kwargs["lstm_hidden_size"] = hp["lstm_hidden_size"]
+    common = {"policy": "MlpLstmPolicy" if settings.memory == "lstm" else "MlpPolicy",
+              "env": env, "seed": settings.seed, "device": "cpu",
               "verbose": 0, "learning_rate": hp["learning_rate"], "gamma": hp["gamma"],
-              "policy_kwargs": {"net_arch": list(hp["net_arch"])}}
+              "policy_kwargs": policy_kwargs}
     if settings.algo == "sac":
+        target = hp["target_entropy"]
         return _algorithm("sac")(
             **common, buffer_size=hp["buffer_size"], learning_starts=hp["learning_starts"],
             batch_size=hp["batch_size"], tau=hp["tau"], train_freq=1,
-            gradient_steps=hp["updates_per_probe"] * settings.workers)
-    return _algorithm("ppo")(
+            gradient_steps=hp["updates_per_probe"] * settings.workers,
+            target_entropy="auto" if target == -2.0 else target)
+    return _algorithm("ppo", settings.memory)(
         **common, n_steps=hp["rollout_probes"] // settings.workers, batch_size=hp["batch_size"],
         n_epochs=hp["n_epochs"], gae_lambda=hp["gae_lambda"], clip_range=hp["clip_range"],
         ent_coef=hp["ent_coef"])
 
 
 def export_actor(model: Any, algo: str, config: PegInHoleConfig,
-                 metadata: dict[str, Any] | None = None) -> MLPActor:
+                 metadata: dict[str, Any] | None = None, history: int = 0) -> MLPActor:
     """The deterministic actor of an SB3 model as numpy arrays: SAC's `latent_pi` + `mu`, then
-    tanh; PPO's `mlp_extractor.policy_net` + `action_net`, then clipping to [-1, 1]. Refuses a
-    network it would not reproduce exactly (a feature extractor other than flattening,
-    gSDE, an activation other than ReLU/Tanh)."""
+    tanh; PPO's `mlp_extractor.policy_net` + `action_net`, then clipping to [-1, 1]; for
+    RecurrentPPO its actor LSTM first. Refuses a network it would not reproduce exactly (a
+    feature extractor other than flattening, gSDE, an activation other than ReLU/Tanh, an LSTM
+    of more than one layer or shared with the critic). `history`: the pairs the agent sees
+    (memory "stack")."""
     import torch.nn as nn
     from stable_baselines3.common.torch_layers import FlattenExtractor
 
+    lstm = None
+    policy = model.policy
+    if hasattr(policy, "lstm_actor"):  # sb3-contrib's RecurrentActorCriticPolicy
+        layer = policy.lstm_actor
+        if layer.num_layers != 1 or layer.bidirectional or policy.shared_lstm or \
+                getattr(layer, "proj_size", 0):
+            raise RLError("can only export a single-layer, unshared, unidirectional LSTM")
+        lstm = tuple(t.detach().cpu().numpy().astype(np.float64) for t in (
+            layer.weight_ih_l0, layer.weight_hh_l0))
+        lstm = (*lstm, (layer.bias_ih_l0.detach().cpu().numpy().astype(np.float64)
+                        + layer.bias_hh_l0.detach().cpu().numpy().astype(np.float64)))
     if algo == "sac":
         actor = model.policy.actor
         if actor.use_sde:
@@ -293,17 +445,22 @@ def export_actor(model: Any, algo: str, config: PegInHoleConfig,
         raise RLError("the actor's last layer must be linear")
     low, high = action_bounds(config)
     return MLPActor(weights, biases, activations, OUTPUTS[algo], observation_scale(config), low,
-                    high, algo, config.to_dict(), config.config_hash(), dict(metadata or {}))
+                    high, algo, config.to_dict(), config.config_hash(), dict(metadata or {}),
+                    history, lstm)
 
 
-def _versions() -> dict[str, str]:
+def _versions(memory: str = "none") -> dict[str, str]:
     import stable_baselines3
     import torch
 
     from learners.runtime.versions import software_versions
 
-    return {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__,
-            **software_versions()}
+    out = {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__}
+    if memory == "lstm":
+        import sb3_contrib
+
+        out["sb3_contrib"] = sb3_contrib.__version__
+    return {**out, **software_versions()}
 
 
 # -- the run folder ----------------------------------------------------------------------------
@@ -355,7 +512,10 @@ def read_run(path: str | os.PathLike[str]) -> RLRun | None:
 def _check_same_run(run: RLRun, settings: RLSettings, config: PegInHoleConfig) -> None:
     """Refuse to continue a run with other settings or configuration (it would no longer be
     a function of them)."""
-    old, new = run.state["settings"], settings.to_dict()
+    old, new = dict(run.state["settings"]), settings.to_dict()
+    added = ADDED_HYPERPARAMETERS.get(str(old.get("algo")), {})
+    if isinstance(old.get("hyperparameters"), dict):
+        old["hyperparameters"] = {**added, **old["hyperparameters"]}
     differs = [f"{k}={old.get(k)!r} (asked: {new[k]!r})" for k in new if old.get(k) != new[k]]
     differs += config_differences(run.state["config"], config.to_dict(), skip=())
     if differs:
@@ -376,10 +536,14 @@ def _export(run: RLRun, model: Any, settings: RLSettings, config: PegInHoleConfi
             probes: int) -> str:
     """Write the actor after `probes` probes into policies/; returns its relative path."""
     rel = f"policies/policy_{probes:08d}.npz"
-    metadata = {"probes": probes, "settings": settings.to_dict(), "versions": _versions(),
-                "wrappers": "RescaleAction to [-1, 1]; FixedObservationScale(obs_scale)",
+    wrappers = "RescaleAction to [-1, 1]; FixedObservationScale(obs_scale)"
+    if settings.stack:
+        wrappers += f"; HistoryStack({settings.stack})"
+    metadata = {"probes": probes, "settings": settings.to_dict(),
+                "versions": _versions(settings.memory), "wrappers": wrappers,
                 "torch_threads": _torch_threads()}
-    save_policy(export_actor(model, settings.algo, config, metadata), run.path / rel)
+    save_policy(export_actor(model, settings.algo, config, metadata, settings.stack),
+                run.path / rel)
     return rel
 
 
@@ -410,6 +574,8 @@ def _checkpoint(run: RLRun, model: Any, settings: RLSettings, config: PegInHoleC
     if settings.algo == "sac":
         model.save_replay_buffer(folder / "replay_buffer.pkl")
         _fsync_file(folder / "replay_buffer.pkl")
+        write_text_atomic(run.path / DIAGNOSTICS_DIR / f"diag_{name}.json", json.dumps(
+            sac_diagnostics(model, settings, probes), indent=1, sort_keys=True))
     run.state["policies"][str(probes)] = _export(run, model, settings, config, probes)
     run.state["probes_done"] = probes
     run.state["checkpoint"] = f"checkpoints/{name}"
@@ -462,8 +628,8 @@ def train_rl(out: str | os.PathLike[str], probes: int, settings: RLSettings,
     `progress(probes_done, probes)` is called after every step of the workers. Returns the
     committed run; `run.policy_path` is the exported actor.
     """
-    config = config or training_config()
     settings.check(probes)
+    config = settings.env_config(config or training_config())
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise RLError(f"{out} is a file, not a run folder")
@@ -487,7 +653,9 @@ def train_rl(out: str | os.PathLike[str], probes: int, settings: RLSettings,
 
     torch.set_num_threads(1)  # updates are small; one thread keeps them deterministic
     out.mkdir(parents=True, exist_ok=True)
-    env = make_vec_env(config, settings.workers)
+    hp = settings.resolved()
+    env = make_vec_env(config, settings.workers, settings.stack, hp["reward_scale"],
+                       bool(hp["max_probes_terminal"]))
     try:
         loaded: str | None = run.state["checkpoint"]
         if loaded is None:
@@ -496,8 +664,8 @@ def train_rl(out: str | os.PathLike[str], probes: int, settings: RLSettings,
                 run.state["policies"]["0"] = _export(run, model, settings, config, 0)
                 _write_state(run)
         else:
-            model = _algorithm(settings.algo).load(out / loaded / "model.zip", env=env,
-                                                   device="cpu")
+            model = _algorithm(settings.algo, settings.memory).load(
+                out / loaded / "model.zip", env=env, device="cpu")
             if settings.algo == "sac":
                 model.load_replay_buffer(out / loaded / "replay_buffer.pkl")
             if model.num_timesteps != run.probes_done:
@@ -527,3 +695,140 @@ def train_rl(out: str | os.PathLike[str], probes: int, settings: RLSettings,
         except (BrokenPipeError, EOFError, ConnectionError):  # workers gone (Ctrl-C hit them)
             pass
     return run
+
+
+# -- SAC diagnostics ---------------------------------------------------------------------------
+
+def replay_returns(obs: NDArray[Any], next_obs: NDArray[Any], rewards: NDArray[Any],
+                   dones: NDArray[Any], timeouts: NDArray[Any], gamma: float
+                   ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_]]:
+    """Discounted return observed from each transition of one env's replay stream (time
+    order): G_t = r_t + γ G_{t+1} within an episode. Returns (G, defined, truncated): G is
+    NaN where the episode was cut without an end (a segment restarts the envs; the stream's
+    last episode), `truncated` marks episodes ended by a limit (max_probes), whose G counts
+    no tail although SAC bootstraps there."""
+    n = len(rewards)
+    g = np.full(n, np.nan)
+    truncated = np.zeros(n, dtype=bool)
+    tail, tail_trunc = np.nan, False
+    for t in range(n - 1, -1, -1):
+        if dones[t]:
+            tail, tail_trunc = 0.0, bool(timeouts[t])
+        elif t + 1 >= n or not np.array_equal(next_obs[t], obs[t + 1]):
+            tail, tail_trunc = np.nan, False  # cut: the next row starts another episode
+        g[t] = rewards[t] + gamma * tail
+        truncated[t] = tail_trunc
+        tail = g[t]
+    return g, ~np.isnan(g), truncated
+
+
+def _q_vs_return(q: NDArray[np.float64], g: NDArray[np.float64]) -> dict[str, Any]:
+    if len(g) == 0:
+        return {"n": 0}
+    corr = float(np.corrcoef(q, g)[0, 1]) if len(g) > 2 and np.std(q) > 0 and \
+        np.std(g) > 0 else None
+    return {"n": int(len(g)), "q_mean": float(np.mean(q)), "return_mean": float(np.mean(g)),
+            "bias_mean": float(np.mean(q - g)), "abs_error_mean": float(np.mean(np.abs(q - g))),
+            "corr": corr}
+
+
+def sac_diagnostics(model: Any, settings: RLSettings, probes: int,
+                    start_obs: NDArray[np.float32] | None = None) -> dict[str, Any]:
+    """What SAC believes against what it saw, at a checkpoint (env reward units, i.e. divided
+    by `reward_scale`):
+
+    - `q_replay`: the critic's min(Q1, Q2)(s, a) on every replay transition whose episode
+      ended, against the discounted return that followed it (`replay_returns`): all, and the
+      last `checkpoint_every` probes (`recent`), episodes ended by a terminal state only
+      (`terminal`; the truncated ones are bootstrapped by SAC and counted apart);
+    - `q_start`: Q(s0, π(s0)) of the deterministic actor at the episodes' first observation
+      (the hover reading, the same for every episode of the nominal task) and the mean return
+      observed from the buffer's episode starts;
+    - the entropy coefficient α (and its target), the actor's log-std and how often its
+      deterministic action is saturated (|a| > 0.99) on the buffer's observations;
+    - the buffer: transitions, episodes ended, their success and failure shares, mean reward,
+      mean |action| and share of actions at the bound, per all and recent.
+
+    Reads the model only: no generator is drawn from (the next segment reseeds anyway)."""
+    import torch
+
+    hp = settings.resolved()
+    scale = hp["reward_scale"]
+    buf = model.replay_buffer
+    size = buf.buffer_size if buf.full else buf.pos
+    order = np.r_[buf.pos:buf.buffer_size, 0:buf.pos] if buf.full else np.arange(size)
+    rows: dict[str, list[Any]] = {k: [] for k in ("obs", "act", "g", "ok", "trunc", "recent",
+                                                  "start", "reward", "done", "tout")}
+    recent_from = max(0, size - settings.checkpoint_every // settings.workers)
+    for e in range(buf.n_envs):
+        obs = buf.observations[order, e]
+        nxt = buf.next_observations[order, e]
+        rew = buf.rewards[order, e].astype(np.float64) / scale
+        done = buf.dones[order, e].astype(bool)
+        tout = buf.timeouts[order, e].astype(bool)
+        g, ok, trunc = replay_returns(obs, nxt, rew, done, tout, hp["gamma"])
+        start = np.ones(size, dtype=bool)
+        start[1:] = ~(~done[:-1] & np.all(nxt[:-1] == obs[1:], axis=tuple(range(1, obs.ndim))))
+        for key, value in (("obs", obs), ("act", buf.actions[order, e]), ("g", g), ("ok", ok),
+                           ("trunc", trunc), ("start", start), ("reward", rew),
+                           ("done", done), ("tout", tout)):
+            rows[key].append(value)
+        rows["recent"].append(np.arange(size) >= recent_from)
+    cat = {k: np.concatenate(v) if v else np.zeros(0) for k, v in rows.items()}
+    policy = model.policy
+    with torch.no_grad():
+        obs_t = torch.as_tensor(cat["obs"], dtype=torch.float32)
+        act_t = torch.as_tensor(cat["act"], dtype=torch.float32)
+        q1, q2 = (q.squeeze(-1).numpy().astype(np.float64) / scale
+                  for q in policy.critic(obs_t, act_t))
+        mean_actions, log_std, _ = policy.actor.get_action_dist_params(obs_t)
+        det = torch.tanh(mean_actions)
+        qmin = np.minimum(q1, q2)
+        if start_obs is None:
+            start_obs = cat["obs"][cat["start"]][:1] if cat["start"].any() else None
+        q_start = None
+        if start_obs is not None:
+            s0 = torch.as_tensor(np.atleast_2d(start_obs), dtype=torch.float32)
+            a0 = policy.actor(s0, deterministic=True)
+            q_start = [float(min(a, b)) / scale for a, b in zip(
+                *(q.squeeze(-1).numpy() for q in policy.critic(s0, a0)), strict=True)]
+    ok, trunc, recent = cat["ok"], cat["trunc"], cat["recent"]
+    q_replay = {"all": _q_vs_return(qmin[ok], cat["g"][ok]),
+                "recent": _q_vs_return(qmin[ok & recent], cat["g"][ok & recent]),
+                "terminal": _q_vs_return(qmin[ok & ~trunc], cat["g"][ok & ~trunc]),
+                "truncated": _q_vs_return(qmin[ok & trunc], cat["g"][ok & trunc]),
+                "q1_minus_q2_abs_mean": float(np.mean(np.abs(q1 - q2))) if len(q1) else None}
+    starts = cat["start"] & ok
+    ent = model.log_ent_coef.exp().item() if model.log_ent_coef is not None else \
+        float(model.ent_coef_tensor.item())
+
+    def buffer_stats(mask: NDArray[np.bool_]) -> dict[str, Any]:
+        acts = cat["act"][mask]
+        ends = mask & cat["done"]
+        success = ends & (cat["reward"] > 0.5)
+        return {"transitions": int(mask.sum()), "episodes_ended": int(ends.sum()),
+                "success_share_of_ended": float(success.sum() / max(ends.sum(), 1)),
+                "truncated_share_of_ended": float((ends & cat["tout"]).sum()
+                                                  / max(ends.sum(), 1)),
+                "terminal_failure_share_of_ended": float(
+                    (ends & ~success & ~cat["tout"]).sum() / max(ends.sum(), 1)),
+                "reward_mean": float(cat["reward"][mask].mean()) if mask.any() else None,
+                "action_abs_mean": float(np.abs(acts).mean()) if len(acts) else None,
+                "action_at_bound_share": float((np.abs(acts) > 0.99).mean())
+                if len(acts) else None}
+
+    return {"probes": probes, "reward_scale": scale, "gamma": hp["gamma"],
+            "ent_coef": float(ent), "target_entropy": float(model.target_entropy),
+            "q_replay": q_replay,
+            "q_start": {"q_deterministic": q_start, "return_mean_from_starts":
+                        float(cat["g"][starts].mean()) if starts.any() else None,
+                        "episode_starts": int(starts.sum())},
+            "actor": {"log_std_mean": float(log_std.mean()),
+                      "deterministic_abs_mean": float(det.abs().mean()),
+                      "deterministic_at_bound_share": float((det.abs() > 0.99).float().mean()),
+                      "deterministic_recent_at_bound_share": float(
+                          (det[torch.as_tensor(recent)].abs() > 0.99).float().mean())
+                      if recent.any() else None},
+            "buffer": {"all": buffer_stats(np.ones(len(ok), dtype=bool)),
+                       "recent": buffer_stats(recent)}}
+

@@ -385,6 +385,28 @@ def _probes(value: float | None, budget: int) -> str:
     return f"not within {budget}" if value is None else f"{value:.0f}"
 
 
+def _rl_partial(study: dict[str, Any]) -> str:
+    """' Partial: ...' when runs are short of the budget or seeds were not started."""
+    done = [run.get("probes_done", study["probes"]) for runs in study["runs"].values()
+            for run in runs.values()]
+    started = sum(len(runs) for runs in study["runs"].values())
+    wanted = len(study.get("methods", study["runs"])) * len(study.get("seeds", [None]))
+    if (not done or min(done) >= study["probes"]) and started >= wanted:
+        return ""
+    return (f" **Partial**: {started} of {wanted} runs started, trained to "
+            f"{min(done, default=0)}-{max(done, default=0)} of {study['probes']} probes "
+            "(see `RL.md`).")
+
+
+def _stop_rule_sets(config: dict[str, Any]) -> str:
+    """The --set options of an RL study's probe stop rule (none for converged probes)."""
+    probe = config.get("probe", {})
+    if probe.get("stop_rule", "converged") == "converged":
+        return ""
+    return (f" --set probe.stop_rule={probe['stop_rule']} --set probe.contact_time_s="
+            f"{probe['contact_time_s']}")
+
+
 def best_rl_checkpoint(study: dict[str, Any]) -> dict[str, Any]:
     """The checkpoint with the highest success on the study's episodes (fewest training
     probes on a tie), with the path of its policy file."""
@@ -402,7 +424,8 @@ def rl_section(study: dict[str, Any], protocols: dict[str, Any]) -> list[str]:
              f"`{study['command']}` (`RL.md`, `fig_rl_vs_gp.png`): training probes each method "
              f"needs before its success on the same {study['episodes']} known-location episodes "
              "first reaches / holds 90 % and 99 % (median over seeds; RL: checkpoints every "
-             f"{study['eval_every']} probes, budget {study['probes']}; GP: training-set size).",
+             f"{study['eval_every']} probes, budget {study['probes']}; GP: training-set size)."
+             + _rl_partial(study),
              "", "| method | 90 % first | 90 % held | 99 % first | 99 % held |",
              "|---|---|---|---|---|"]
     for method, row in study["thresholds"].items():
@@ -422,7 +445,9 @@ def rl_section(study: dict[str, Any], protocols: dict[str, Any]) -> list[str]:
                   f"rows of Table II above (`pih evaluate --policy rl --model "
                   f"{best['policy']} --protocol P --set contact.model="
                   f"{study['config']['contact']['model']} --set approach.mode="
-                  f"{study['config']['approach']['mode']} --results results/{RL_EVAL_DIR}`):",
+                  f"{study['config']['approach']['mode']}"
+                  + _stop_rule_sets(study['config'])
+                  + f" --results results/{RL_EVAL_DIR}`):",
                   ""]
         for protocol, evaluation in evaluated.items():
             s = evaluation["summaries"][0]

@@ -8,6 +8,14 @@ of the sample-efficiency sweep), and records success with its Wilson interval an
 insertion against the training probes used. Each checkpoint's result is a JSON file in the
 run's `curve/` folder, so an interrupted study repeats no evaluation.
 
+Methods are algorithm × memory (`learners.models.rl.MEMORIES`; run folders `OUT/sac-seed0`,
+`OUT/sac-stack4-seed0`, `OUT/ppo-lstm-seed0`, ...), with hyper-parameters per method (`pih
+rl-study --tuned results/rl_search.json`: the winners of `pih rl-search`). A study interrupted
+or not yet trained to its budget is reported as it stands with `report_only` (marked partial
+in RL.md). SAC runs carry per-checkpoint diagnostics (`learners.models.rl.sac_diagnostics`),
+tabulated in RL.md beside the evaluation; `results/rl_notes.md`, if present, is included in
+RL.md verbatim (the choices and measurements a generated table cannot state).
+
 `write_rl_report` draws the curves and, on the same axes, the GP policies' success against
 training-set size from `results/sample_efficiency.json` (`pih sweep
 configs/sweeps/sample-efficiency.yaml`), and tabulates the probes each method needs to reach
@@ -32,10 +40,32 @@ from peg_env.config import PegInHoleConfig
 
 EVAL_SEED = 1000
 CURVE_DIR = "curve"
+NOTES_FILE = "rl_notes.md"  # hand-written notes RL.md includes (choices, costs, diagnosis)
 
 
-def run_folder(out: Path, algo: str, seed: int) -> Path:
-    return Path(out) / f"{algo}-seed{seed}"
+def method_name(algo: str, memory: str = "none", history: int = 4) -> str:
+    """sac, ppo (no memory: the names of the runs before memory), sac-correction,
+    sac-stack4, ppo-lstm, ..."""
+    if memory == "none":
+        return algo
+    return f"{algo}-stack{history}" if memory == "stack" else f"{algo}-{memory}"
+
+
+def run_folder(out: Path, algo: str, seed: int, memory: str = "none",
+               history: int = 4) -> Path:
+    return Path(out) / f"{method_name(algo, memory, history)}-seed{seed}"
+
+
+def episode_return(record: Any, config: PegInHoleConfig) -> float:
+    """The env's (undiscounted) return of an evaluated episode: +1 on insertion, probe_cost per
+    probe, and for a terminal failure the probes left (`episode.charge_unused_probes`)."""
+    from peg_env.env import TERMINAL_FAILURES
+
+    e = config.episode
+    charged = e.max_probes - record.probes if (
+        e.charge_unused_probes and not record.success and record.failure in TERMINAL_FAILURES
+    ) else 0
+    return float(record.success) - e.probe_cost * (record.probes + max(0, charged))
 
 
 def learning_curve(run_path: Path, episodes: int = 100, eval_seed: int = EVAL_SEED,
@@ -76,10 +106,18 @@ def learning_curve(run_path: Path, episodes: int = 100, eval_seed: int = EVAL_SE
                  "wilson_high": s["wilson95"][1],
                  "mean_probes_success": s["probes_per_success"]["mean"],
                  "mean_time_success_s": s["time_to_insertion_s"]["mean"],
-                 "failures": s["failures"], "eval_seed": eval_seed, "policy_sha256": digest}
+                 "failures": s["failures"], "eval_seed": eval_seed, "policy_sha256": digest,
+                 "mean_return": float(np.mean([episode_return(r, config)
+                                               for r in got.records]))}
         write_text_atomic(cached, json.dumps(point, indent=1))
         points.append(point)
     return points
+
+
+def study_methods(algos: Sequence[str], memories: Sequence[str], history: int = 4
+                  ) -> list[tuple[str, str]]:
+    """(algo, memory) pairs of the grid; memory "lstm" (RecurrentPPO) only with ppo."""
+    return [(a, m) for m in memories for a in algos if not (m == "lstm" and a != "ppo")]
 
 
 def run_rl_study(out: Path, results: Path, algos: Sequence[str], seeds: Sequence[int],
@@ -88,42 +126,78 @@ def run_rl_study(out: Path, results: Path, algos: Sequence[str], seeds: Sequence
                  hyperparameters: dict[str, dict[str, Any]] | None = None,
                  sample_efficiency: Path | None = None, gp_preset: str | None = None,
                  command: str = "", stage: Callable[[str], Any] = print,
-                 progress: Callable[[str, int, int], None] | None = None) -> dict[str, Any]:
-    """Train every (algo, seed) run to `probes` (resuming; checkpoints every `eval_every`),
-    evaluate every checkpoint, then write the report into `results`. `stage(text)` may return
-    a `progress(done, total)` callable for that stage's training bar."""
-    from learners.models.rl import RLError, RLSettings, train_rl, training_config
+                 progress: Callable[[str, int, int], None] | None = None,
+                 memories: Sequence[str] = ("none",), history: int = 4,
+                 report_only: bool = False) -> dict[str, Any]:
+    """Train every (algo, memory, seed) run to `probes` (resuming; checkpoints every
+    `eval_every`), evaluate every checkpoint, then write the report into `results`.
+    `hyperparameters` by method name (`method_name`) or algorithm. `report_only`: train
+    nothing, report what the run folders have committed (runs short of `probes` are marked
+    partial). `stage(text)` may return a `progress(done, total)` callable for that stage's
+    training bar."""
+    from learners.models.rl import RLError, RLSettings, read_run, train_rl, training_config
 
     config = config or training_config()
     hyperparameters = hyperparameters or {}
-    if not algos or not seeds:
-        raise RLError("the study needs at least one algorithm and one seed")
-    if len(set(seeds)) != len(seeds) or len(set(algos)) != len(algos):
-        raise RLError(f"repeated algorithms or seeds: {list(algos)} / {list(seeds)}")
+    if not algos or not seeds or not memories:
+        raise RLError("the study needs at least one algorithm, memory and seed")
+    if len(set(seeds)) != len(seeds) or len(set(algos)) != len(algos) or \
+            len(set(memories)) != len(memories):
+        raise RLError(f"repeated algorithms, memories or seeds: {list(algos)} / "
+                      f"{list(memories)} / {list(seeds)}")
     if episodes < 1:
         raise RLError(f"episodes must be >= 1, got {episodes}")
-    settings = {(a, s): RLSettings(a, s, workers, eval_every, hyperparameters.get(a, {}))
-                for a in algos for s in seeds}
+    methods = study_methods(algos, memories, history)
+    if not methods:
+        raise RLError("memory 'lstm' is RecurrentPPO: add --algo ppo")
+    settings = {}
+    for a, m in methods:
+        name = method_name(a, m, history)
+        hp = hyperparameters.get(name, hyperparameters.get(a, {}))
+        for s in seeds:
+            settings[(a, m, s)] = RLSettings(a, s, workers, eval_every, hp, m, history)
     for setting in settings.values():  # every input error before the first probe
         setting.check(probes)
     runs: dict[str, dict[str, Any]] = {}
-    for (algo, seed), setting in settings.items():
-        path = run_folder(out, algo, seed)
-        bar = stage(f"rl-study: train {algo} seed {seed} to {probes} probes")
-        run = train_rl(path, probes, setting, config,
-                       progress=bar if callable(bar) else None)
-        stage(f"rl-study: evaluate {algo} seed {seed} at every {eval_every} probes")
+    for (algo, memory, seed), setting in settings.items():
+        name = method_name(algo, memory, history)
+        path = run_folder(out, algo, seed, memory, history)
+        if report_only:
+            run = read_run(path)
+            if run is None:
+                continue
+            if run.state["settings"] != setting.to_dict():
+                from learners.models.rl import _check_same_run
+
+                _check_same_run(run, setting, setting.env_config(config))
+        else:
+            bar = stage(f"rl-study: train {name} seed {seed} to {probes} probes")
+            run = train_rl(path, probes, setting, config,
+                           progress=bar if callable(bar) else None)
+        stage(f"rl-study: evaluate {name} seed {seed} at every {eval_every} probes")
         points = learning_curve(path, episodes, eval_seed, workers, progress=progress)
-        runs.setdefault(algo, {})[str(seed)] = {
-            "folder": str(path), "points": points,
+        runs.setdefault(name, {})[str(seed)] = {
+            "folder": str(path), "points": points, "probes_done": run.probes_done,
             "train_wall_s": sum(h["wall_s"] for h in run.state["history"]),
-            "settings": run.state["settings"]}
-    study = {"schema_version": 1, "command": command, "algos": list(algos),
+            "settings": run.state["settings"], "diagnostics": read_diagnostics(path)}
+    study = {"schema_version": 2, "command": command, "algos": list(algos),
+             "memories": list(memories), "history": history, "methods": list(runs),
              "seeds": list(seeds), "probes": probes, "eval_every": eval_every,
              "episodes": episodes, "eval_seed": eval_seed, "config": config.to_dict(),
              "config_hash": config.config_hash(), "runs": runs}
     write_rl_report(study, results, sample_efficiency, gp_preset)
     return study
+
+
+def read_diagnostics(run_path: Path) -> list[dict[str, Any]]:
+    """The run's SAC diagnostics (`learners.models.rl.sac_diagnostics`), one per checkpoint."""
+    from learners.models.rl import DIAGNOSTICS_DIR
+
+    folder = Path(run_path) / DIAGNOSTICS_DIR
+    if not folder.is_dir():
+        return []
+    return [json.loads(p.read_text(encoding="utf-8"))
+            for p in sorted(folder.glob("diag_*.json"))]
 
 
 def write_rl_report(study: dict[str, Any], results: Path,
@@ -139,7 +213,16 @@ def write_rl_report(study: dict[str, Any], results: Path,
     rl = {f"rl-{algo}": {int(seed): run["points"] for seed, run in seeds.items()}
           for algo, seeds in study["runs"].items()}
     table = threshold_table({**rl, **gp})
+    gp_probe = None
+    if gp:
+        spec_set = json.loads(source.read_text(encoding="utf-8")).get("spec", {}).get("set", {})
+        rule = spec_set.get("probe.stop_rule", "converged")
+        gp_probe = (f"stopped {spec_set.get('probe.contact_time_s', 0.05) * 1000:.0f} ms after "
+                    "first contact" if rule == "contact_time" else "converged")
+    notes_path = results / NOTES_FILE
     full = {**study, "gp_source": str(source) if gp else None, "gp_preset": gp_preset,
+            "gp_probe": gp_probe,
+            "notes": notes_path.read_text(encoding="utf-8") if notes_path.is_file() else None,
             "gp_file_found": source.is_file(), "thresholds": table,
             "versions": software_versions()}
     paths = {"json": write_text_atomic(results / "rl_study.json", json.dumps(full, indent=1)),
@@ -159,28 +242,52 @@ def rl_report(full: dict[str, Any], source: Path) -> str:
     seeds = sorted({seed for row in table.values() for seed in row["seeds"]}, key=int)
     settings = {algo: next(iter(runs.values()))["settings"]
                 for algo, runs in full["runs"].items()}
+    probe = full["config"]["probe"]
+    probe_kind = (f"stopped {probe['contact_time_s'] * 1000:.0f} ms after first contact "
+                  "(`probe.stop_rule: contact_time`)" if probe["stop_rule"] == "contact_time"
+                  else "converged (`probe.stop_rule: converged`, the paper's)")
+    methods = full.get("methods", full["algos"])
     lines = ["# Reinforcement learning against supervised GP policies", "",
              f"Regenerate with `{full['command'] or 'pih rl-study'}`. Training: "
-             f"{', '.join(full['algos'])} (Stable-Baselines3), seeds "
+             f"{', '.join(methods)} (Stable-Baselines3; lstm: sb3-contrib RecurrentPPO), seeds "
              f"{', '.join(map(str, full['seeds']))}, {full['probes']} probes each, a checkpoint "
              f"every {full['eval_every']} probes; contact model "
              f"`{full['config']['contact']['model']}`, approach "
-             f"`{full['config']['approach']['mode']}` (config hash {full['config_hash']}). "
+             f"`{full['config']['approach']['mode']}`, every probe {probe_kind} (config hash "
+             f"{full['config_hash']}). "
              "Every checkpoint's deterministic actor "
              f"(`policy.npz`, numpy only) runs the same {full['episodes']} known-location "
              f"episodes (evaluation seed {full['eval_seed']}).", ""]
+    partial = [f"{method} seed {seed} ({run.get('probes_done', full['probes'])} of "
+               f"{full['probes']} probes)" for method, runs in full["runs"].items()
+               for seed, run in runs.items()
+               if run.get("probes_done", full["probes"]) < full["probes"]]
+    missing = [f"{m} seed {s}" for m in methods for s in map(str, full["seeds"])
+               if s not in full["runs"].get(m, {})]
+    if partial or missing:
+        lines += ["**Partial**: " + "; ".join(
+            ([f"trained short of the budget: {', '.join(partial)}"] if partial else [])
+            + ([f"not started: {', '.join(missing)}"] if missing else []))
+            + f". Every number below is what the committed checkpoints give; resume with "
+            f"`{full['command']}`.", ""]
     for algo, s in settings.items():
         hp = ", ".join(f"{k}={v}" for k, v in s["hyperparameters"].items())
-        lines.append(f"- {algo}: {s['workers']} worker(s); {hp}.")
+        memory = s.get("memory", "none") + (f" (k={s['history']})" if s.get("history") else "")
+        lines.append(f"- {algo}: {s['workers']} worker(s); memory {memory}; {hp}.")
     lines.append("")
     if full["gp_source"]:
+        gp_probe = full.get("gp_probe")
         lines += [f"GP policies from `{full['gp_source']}` (`pih sweep`): success against "
-                  "training-set size, same protocol.", ""]
+                  "training-set size, same protocol"
+                  + (f", probes {gp_probe}" if gp_probe else "") + ".", ""]
     elif full.get("gp_file_found"):
         lines += [f"`{source}` has no rows for preset {full.get('gp_preset')!r}: RL only.", ""]
     else:
         lines += [f"`{source}` is absent (run `pih sweep configs/sweeps/sample-efficiency.yaml`"
                   "): RL only.", ""]
+    notes = full.get("notes")
+    if notes:
+        lines += [notes.strip(), ""]
     lines += ["## Training probes needed to reach a success rate", "",
               "Training probes (RL: checkpoint; GP: training-set size) at which the evaluated "
               "success rate first reaches the threshold (\"first\"), and from which it stays "
@@ -205,6 +312,7 @@ def rl_report(full: dict[str, Any], source: Path) -> str:
             lines.append(f"| {algo} seed {seed} | {p['train_probes']} | "
                          f"{p['successes']}/{p['episodes']} | [{p['wilson_low']:.2f}, "
                          f"{p['wilson_high']:.2f}] | {'–' if mean is None else f'{mean:.2f}'} |")
+    lines += diagnostics_section(full)
     lines += ["", "## Reading it", "",
               "- A training probe is one env step (one GAC probe), for RL as for GP data "
               "collection; evaluation episodes are not counted (choosing a checkpoint by "
@@ -218,6 +326,51 @@ def rl_report(full: dict[str, Any], source: Path) -> str:
               "Figure: `fig_rl_vs_gp.png`; every point with its Wilson interval: "
               "`rl_study.json`."]
     return "\n".join(lines) + "\n"
+
+
+def diagnostics_section(full: dict[str, Any]) -> list[str]:
+    """Per SAC run and evaluated checkpoint: the evaluation's success and mean return beside
+    what the critic believes (Q at the episodes' start, bias on the last interval's replay),
+    the entropy coefficient, the actor's saturation and what the buffer holds."""
+    rows = []
+    for method, runs in full["runs"].items():
+        for seed, run in runs.items():
+            diags = {d["probes"]: d for d in run.get("diagnostics") or []}
+            for p in run["points"]:
+                d = diags.get(p["train_probes"])
+                if d is None:
+                    continue
+                q0 = (d["q_start"]["q_deterministic"] or [None])[0]
+                recent = d["q_replay"]["recent"]
+                ret = p.get("mean_return")
+                rows.append(
+                    f"| {method} seed {seed} | {p['train_probes']} | "
+                    f"{p['successes']}/{p['episodes']} | "
+                    f"{'–' if ret is None else f'{ret:.3f}'} | "
+                    f"{'–' if q0 is None else f'{q0:.3f}'} | "
+                    + (f"{recent['q_mean']:.3f} / {recent['return_mean']:.3f}"
+                       if recent.get("n") else "–")
+                    + f" | {d['ent_coef']:.3g} | {d['actor']['log_std_mean']:.2f} | "
+                    f"{d['actor']['deterministic_at_bound_share']:.2f} | "
+                    f"{d['buffer']['recent']['success_share_of_ended']:.2f} | "
+                    f"{d['buffer']['recent']['terminal_failure_share_of_ended']:.2f} |")
+    if not rows:
+        return []
+    return ["", "## SAC diagnostics", "",
+            "At every checkpoint (`diagnostics/diag_NNNNNNNN.json` in each run folder, "
+            "`learners.models.rl.sac_diagnostics`): the evaluation's success and mean env "
+            "return (undiscounted), the critic's min(Q1, Q2) of the deterministic action at "
+            "the episodes' first observation, the critic's mean Q on the last interval's "
+            "replay transitions against the discounted return observed after them (SAC's Q is "
+            "a soft value: it also counts the entropy bonus α·H of later actions), the "
+            "entropy coefficient α, the actor's mean log-std on the buffer's observations, the "
+            "share of its deterministic actions at the bound (|a| > 0.99), and of the "
+            "training episodes ended in the last interval the share inserted and the share "
+            "that failed terminally (diverged or off the plate). Returns and Q in env reward "
+            "units (divided by reward_scale).", "",
+            "| run | probes | success | mean return | Q(s0, π(s0)) | Q / return (replay, "
+            "recent) | α | actor log-std | actions at bound | train: inserted | "
+            "train: failed |", "|---|---|---|---|---|---|---|---|---|---|---|", *rows]
 
 
 def plot_rl_vs_gp(rl: dict[str, dict[int, list[dict[str, Any]]]],
