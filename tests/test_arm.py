@@ -144,13 +144,23 @@ def test_aligned_insertion_succeeds() -> None:
 
 
 @needs_arm
-def test_instability_ends_the_episode_as_on_the_wrist() -> None:
-    """An absurd rotational stiffness (the wrist's test uses 1e12): at 1e10 N·m/rad the arm
-    blows up at rest, which reset refuses; at 1e8 it holds at rest and blows up once it moves,
-    which ends the episode."""
+def test_instability_ends_the_episode_as_on_the_wrist(monkeypatch) -> None:
+    """At 1e8 N·m/rad of rotational stiffness the arm holds at rest and blows up once it moves,
+    which ends the episode. An instability during the approach makes reset refuse; that is
+    forced here through the physics' own check, because where an absurd stiffness blows up at
+    rest is a matter of rounding (1e10 did on 2026-12-15's machine and did not on
+    2026-12-17's, with the same MuJoCo 4.0.1)."""
+    env = PegInHoleEnv(config="panda", mode="hover")
+    physics = env.prober.physics
+    real_tick = physics.tick
+
+    def unstable_tick() -> None:
+        real_tick()
+        raise SimulationUnstable(f"MuJoCo warned mjWARN_BADQACC at t={physics.time_s:.4f}s")
+
+    monkeypatch.setattr(physics, "tick", unstable_tick)
     with pytest.raises(SimulationUnstable, match="approach at reset is unstable"):
-        PegInHoleEnv(config="panda", mode="hover", rotational_stiffness_nm_per_rad=1e10).reset(
-            seed=0)
+        env.reset(seed=0)
     env = PegInHoleEnv(config="panda", mode="hover", rotational_stiffness_nm_per_rad=1e8)
     obs, _ = env.reset(seed=0, options={"offset": (0.004, 0.0)})
     obs, _, terminated, truncated, info = env.step([0.0, 0.0])
