@@ -56,6 +56,12 @@ _LOCAL_STEP = np.array([3e-4, 3e-4, 3e-3, 3e-3, 3e-3, 3e-3, 3e-4, 3e-4, 0.0, 0.0
 # limit for more than this share of the particles, or of the prior's offsets (a defence against
 # a confident but wrong posterior: the first probes on a tilted part are ambiguous).
 RISK_POSTERIOR, RISK_PRIOR = 0.02, 0.25
+# The divergence guard's plausible set: a fixed draw of the prior weighted by its history
+# likelihood, tempered so that this many of its draws stay effective (a set as wide as the
+# best-explaining 5 % of the prior, whatever the particles believe), and the share of it a
+# candidate may take past the limit.
+PLAUSIBLE_DRAWS, PLAUSIBLE_ESS, RISK_PLAUSIBLE = 4000, 200.0, 0.1
+RING_STEPS_M = (0.003, 0.006)  # the lengths of the candidate steps around the tip (m)
 ESS_FRACTION = 0.3  # tempering steps and resampling keep this share of effective particles
 SOFT_WRIST_NM_PER_RAD = 1000.0  # below this a wrist counts as soft (rotates under the moment)
 POSE_SIZE = 6  # observe_pose: commanded x y z, measured x y z (m)
@@ -573,14 +579,19 @@ class ContactFilter:
 
     def __init__(self, model: ContactFilterModel, config: PegInHoleConfig, prior: Prior,
                  n_particles: int, rng: np.random.Generator, use_pose: bool = True,
-                 moves: int = 4, pool: int = 8, spread: float = 1.0) -> None:
+                 moves: int = 4, pool: int = 8, spread: float = 1.0, guard: bool = True,
+                 half_steps: bool = True, recheck: bool = True) -> None:
         self.model, self.config, self.prior = model, config, prior
+        self.guard, self.half_steps = guard, half_steps
         geometry = self.geometry = Geometry.from_config(config)
         self.levers = model.levers(geometry)
         self.rng, self.use_pose, self.moves, self.pool = rng, use_pose, moves, pool
-        self.restarts, self.max_restarts = 0, 2
+        self.restarts, self.max_restarts = 0, 2 + int(recheck)
+        self.recheck, self._restarting = recheck, False
         self.spread = spread
         self._prior_offsets = prior.sample(2000, np.random.default_rng(0))[0][:, 0:2]
+        # the guard's offsets: a fixed uniform draw over the prior's square
+        self._plausible_o = prior.sample(PLAUSIBLE_DRAWS, np.random.default_rng(1))[0][:, 0:2]
         self.particles, self.free = prior.sample(n_particles, rng)
         self.loglik = np.zeros(n_particles)  # each particle's log-likelihood of the history
         self.logw = np.zeros(n_particles)  # importance weights since the last resample
@@ -667,8 +678,22 @@ class ContactFilter:
                 self.logw = np.zeros(n)
             previous, increment = self._move(previous, increment, power)
         self.loglik = previous + increment
-        if self.restarts < self.max_restarts and increment.max() < self._misfit_loglik():
+        if (self.restarts < self.max_restarts and not self._restarting
+                and self._misfits(increment)):
             self._restart()
+
+    def _misfits(self, increment: NDArray[np.float64]) -> bool:
+        """No particle explains the newest reading, or (`recheck`) the best particle of the
+        whole history misfits one of its readings (Why: a settled wrong hypothesis, kept
+        because the outlier term tolerates a misfit reading, is the max_probes failure;
+        the true state, when found, explains every reading)."""
+        misfit = self._misfit_loglik()
+        if increment.max() < misfit:
+            return True
+        if not self.recheck or len(self.readings) < 2:
+            return False
+        best = self.particles[int(np.argmax(self.loglik))][None]
+        return min(float(self._reading_loglik(best, r)[0]) for r in self.readings) < misfit
 
     def _misfit_loglik(self) -> float:
         """A reading's log-likelihood when its support point misses by 3 σ and its height by
@@ -690,13 +715,39 @@ class ContactFilter:
         the particles have settled in a hypothesis that the newest reading contradicts,
         and the true one has died out; this is rare and costs a pass over the history)."""
         readings = self.readings
+        saved = (self.particles, self.free, self.loglik, self.logw)
         self.restarts += 1
         n = len(self.particles)
         self.particles, self.free = self.prior.sample(n, self.rng)
         self.loglik, self.logw = np.zeros(n), np.zeros(n)
         self.readings = []
+        self._restarting = True
         for reading in readings:
             self.update(reading)
+        self._restarting = False
+        if self.recheck and self.loglik.max() < saved[2].max():
+            # keep the better of the two searches (by the best history likelihood)
+            self.particles, self.free, self.loglik, self.logw = saved
+
+    def plausible_offsets(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The divergence guard's plausible offsets o and their weights: a fixed uniform draw
+        of o over the prior's square, each paired with the nuisances (tilts, grasp, flags) of
+        a particle drawn by weight, weighted by its history likelihood raised to the largest
+        power (<= 1) that keeps `PLAUSIBLE_ESS` of the draws effective. Why not the particles
+        alone: after ambiguous probes (over a tilted plate the offset along the plate's level
+        line is not seen until the face reaches the hole) they can sit in one part of a
+        split posterior, and a move that is safe for them takes the true offset past the
+        limit (a corner start, |o| 11-13 mm, needs only a 2-4 mm wrong move). The nuisances
+        are usually pinned down early (the heights give the tilt); the offset is not."""
+        n = len(self._plausible_o)
+        pick = _systematic(self.logw, self.rng)
+        pick = pick[np.arange(n) % len(pick)]
+        x = self.particles[pick].copy()
+        x[:, 0:2] = self._plausible_o
+        loglik = self.history_loglik(x)
+        power = self._tempering_step(np.zeros(n), loglik, 1.0, target=PLAUSIBLE_ESS)
+        w = np.exp(power * (loglik - loglik.max()))
+        return self._plausible_o, w / w.sum()
 
     def weights(self) -> NDArray[np.float64]:
         w = np.exp(self.logw - self.logw.max())
@@ -820,6 +871,20 @@ class ContactFilter:
                                                                 replace=False)]
         sub, sub_u0 = x[pick], u0[pick]
         holes = np.vstack([mean, -u0[rng.choice(len(x), size=candidates, p=w)]])
+        if self.half_steps:
+            # Half steps from where the tip is, toward each candidate (Why: from a corner,
+            # or between two modes, the full move to either mode's hole is too risky, and
+            # probing the mean again reads nothing new).
+            # And steps of known length in 8 directions (Why: over a tilted plate the
+            # hypotheses that every probe so far leaves standing lie along the plate's
+            # level line, where the particles' holes all are; a step across it, bringing
+            # the face's lowest point over one hypothesis' hole, splits them).
+            here = self.readings[-1].moved
+            angles = np.arange(8) * np.pi / 4
+            ring = np.concatenate([r * np.column_stack([np.cos(angles), np.sin(angles)])
+                                   for r in RING_STEPS_M])
+            holes = np.vstack([holes, here + 0.5 * (holes - here), here + ring])
+        plausible_o, plausible_w = self.plausible_offsets() if self.guard else (None, None)
         scale_h = 3.0 * self.model.height_std_m_
         scale_c = 2.0 * self.model.support_std_m_
         best, best_score = None, np.inf
@@ -827,10 +892,15 @@ class ContactFilter:
         prior_o = self._prior_offsets
         for t in holes:
             risk_post = float(np.mean(np.hypot(*(sub[:, 0:2] + t).T) > safe_radius_m))
-            risk_prior = float(np.mean(np.hypot(*(prior_o + t).T) > safe_radius_m))
+            if plausible_o is None:
+                risk_prior = float(np.mean(np.hypot(*(prior_o + t).T) > safe_radius_m))
+            else:
+                risk_prior = float(plausible_w @ (np.hypot(*(plausible_o + t).T)
+                                                  > safe_radius_m))
             if risk_post + risk_prior < lowest:
                 safest, lowest = t, risk_post + risk_prior
-            if risk_post > RISK_POSTERIOR or risk_prior > RISK_PRIOR:
+            if risk_post > RISK_POSTERIOR or risk_prior > (RISK_PLAUSIBLE if self.guard
+                                                            else RISK_PRIOR):
                 continue
             height, support, inserted = self.predict(sub, t)
             y = np.column_stack([height / scale_h, support / scale_c])
@@ -864,8 +934,9 @@ class ContactFilterPolicy:
     def __init__(self, model: ContactFilterModel, config: PegInHoleConfig,
                  n_particles: int = 4000, seed: int = 0, use_pose: bool = True,
                  use_history: bool = True, active: bool = True, moves: int = 4,
-                 candidates: int = 40, prior_margin: float = 1.5, spread: float = 1.0
-                 ) -> None:
+                 candidates: int = 40, prior_margin: float = 1.5, spread: float = 1.0,
+                 guard: bool = True, half_steps: bool = True, recheck: bool = True) -> None:
+        self.guard, self.half_steps, self.recheck = guard, half_steps, recheck
         self.model = model
         self.config = config
         self.n_particles = n_particles
@@ -894,7 +965,9 @@ class ContactFilterPolicy:
 
     def _new_filter(self) -> ContactFilter:
         return ContactFilter(self.model, self.config, self.prior, self.n_particles, self._rng,
-                             self.use_pose, self.moves, spread=self.spread)
+                             self.use_pose, self.moves, spread=self.spread,
+                             guard=self.guard, half_steps=self.half_steps,
+                             recheck=self.recheck)
 
     def act(self, obs: NDArray[np.float32], info: dict[str, Any]) -> NDArray[np.float64]:
         pose = np.asarray(obs[-POSE_SIZE:], dtype=float)
