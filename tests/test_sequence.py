@@ -20,10 +20,14 @@ import numpy as np
 
 from learners.policies.analytic import AnalyticPolicy
 from learners.policies.contact_filter import (
+    RISK_PLAUSIBLE,
+    ContactFilter,
     ContactFilterModel,
     ContactFilterPolicy,
     Geometry,
     LeverTable,
+    Prior,
+    Reading,
     contact_model,
 )
 from peg_env.config import build_config
@@ -53,6 +57,34 @@ def test_contact_model_point_and_flat_and_fit() -> None:
     np.testing.assert_allclose(flat.height, [0.0], atol=1e-15)
     inside = contact_model(np.array([[0.0005, 0.0]]), tilt, np.zeros((1, 2)), geo, levers)
     assert inside.fits[0]
+
+
+def test_divergence_guard_keeps_corner_starts_inside_the_limit() -> None:
+    """From a corner of the error square (|o| 13-14 mm: a 1-2 mm wrong move crosses the
+    15 mm limit), after one noise-free reading, on a flat and a 2° tilted plate: the chosen
+    move keeps at most RISK_PLAUSIBLE of the plausible set past the limit (and the reported
+    risks are those of the move), and the true offset stays inside the limit (the guard's
+    safe radius is 0.5 mm inside it, and its allowance is a share of the set, not zero)."""
+    model = ContactFilterModel.load(MODEL)
+    config = build_config(mode="hover", observe_pose=True)
+    safe = config.episode.divergence_limit_m - 5e-4
+    for corner in ([0.0095, 0.009], [-0.0098, 0.0092], [0.0099, -0.0097]):
+        for tilt in (0.0, float(np.radians(2.0))):
+            truth = np.zeros((1, 10))
+            truth[0, 0:2] = corner
+            truth[0, 2:4] = tilt * np.array([np.cos(2.0), np.sin(2.0)])
+            f = ContactFilter(model, config, Prior.for_config(config), 1000,
+                              np.random.default_rng(3))
+            height, support, _ = f.predict(truth, np.zeros(2))
+            f.update(Reading(np.zeros(2), float(height[0]), support[0], False, 5.0))
+            target = f.best_target(40, True, safe)
+            offsets, w = f.plausible_offsets()
+            assert abs(w.sum() - 1.0) < 1e-9  # the set is never empty after one reading
+            risk = float(w @ (np.hypot(*(offsets + target).T) > safe))
+            assert risk <= RISK_PLAUSIBLE + 0.02, (corner, tilt, risk)
+            assert abs(f.last_risks[1] - risk) < 0.02, (f.last_risks, risk)
+            limit = config.episode.divergence_limit_m
+            assert np.hypot(*(truth[0, 0:2] + target)) < limit, (corner, tilt, target)
 
 
 def _episode_actions(policy: ContactFilterPolicy, seed: int, probes: int) -> list[np.ndarray]:

@@ -56,11 +56,10 @@ _LOCAL_STEP = np.array([3e-4, 3e-4, 3e-3, 3e-3, 3e-3, 3e-3, 3e-4, 3e-4, 0.0, 0.0
 # limit for more than this share of the particles, or of the prior's offsets (a defence against
 # a confident but wrong posterior: the first probes on a tilted part are ambiguous).
 RISK_POSTERIOR, RISK_PRIOR = 0.02, 0.25
-# The divergence guard's plausible set: a fixed draw of the prior weighted by its history
-# likelihood, tempered so that this many of its draws stay effective (a set as wide as the
-# best-explaining 5 % of the prior, whatever the particles believe), and the share of it a
-# candidate may take past the limit.
-PLAUSIBLE_DRAWS, PLAUSIBLE_ESS, RISK_PLAUSIBLE = 4000, 200.0, 0.1
+# The divergence guard's plausible set: of a fixed uniform draw of offsets (each with the
+# nuisances of a particle), those whose history log-likelihood is within PLAUSIBLE_NATS of the
+# best hypothesis found; and the share of it a candidate may take past the limit.
+PLAUSIBLE_DRAWS, PLAUSIBLE_NATS, RISK_PLAUSIBLE = 4000, 8.0, 0.1
 RING_STEPS_M = (0.003, 0.006)  # the lengths of the candidate steps around the tip (m)
 ESS_FRACTION = 0.3  # tempering steps and resampling keep this share of effective particles
 SOFT_WRIST_NM_PER_RAD = 1000.0  # below this a wrist counts as soft (rotates under the moment)
@@ -732,8 +731,9 @@ class ContactFilter:
     def plausible_offsets(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The divergence guard's plausible offsets o and their weights: a fixed uniform draw
         of o over the prior's square, each paired with the nuisances (tilts, grasp, flags) of
-        a particle drawn by weight, weighted by its history likelihood raised to the largest
-        power (<= 1) that keeps `PLAUSIBLE_ESS` of the draws effective. Why not the particles
+        a particle drawn by weight, kept (weight 1) if its history log-likelihood is within
+        `PLAUSIBLE_NATS` of the best hypothesis found (a particle or a draw; the weights are
+        all zero if no draw is). Why not the particles
         alone: after ambiguous probes (over a tilted plate the offset along the plate's level
         line is not seen until the face reaches the hole) they can sit in one part of a
         split posterior, and a move that is safe for them takes the true offset past the
@@ -745,9 +745,9 @@ class ContactFilter:
         x = self.particles[pick].copy()
         x[:, 0:2] = self._plausible_o
         loglik = self.history_loglik(x)
-        power = self._tempering_step(np.zeros(n), loglik, 1.0, target=PLAUSIBLE_ESS)
-        w = np.exp(power * (loglik - loglik.max()))
-        return self._plausible_o, w / w.sum()
+        best = max(float(loglik.max()), float(self.loglik.max()))
+        keep = (loglik >= best - PLAUSIBLE_NATS).astype(float)
+        return self._plausible_o, keep / max(keep.sum(), 1.0)
 
     def weights(self) -> NDArray[np.float64]:
         w = np.exp(self.logw - self.logw.max())
@@ -858,9 +858,13 @@ class ContactFilter:
         predicts weighs the others by how alike their predictions are (an insertion ends the
         search: spread 0). Why: after one probe on a tilted part the posterior is wide and
         often split, and the probe most likely to insert is a gamble where one that splits
-        the hypotheses is not. Candidates whose move would take the commanded wrist beyond
-        `safe_radius_m` of the taught pose for too many particles, or too many of the prior's
-        offsets, are dropped (`RISK_POSTERIOR`, `RISK_PRIOR`)."""
+        the hypotheses is not. Candidates: the mean, the holes of `candidates` particles,
+        and (`half_steps`) half steps toward each and known steps around the tip. The
+        divergence guard drops those whose move would take the commanded wrist beyond
+        `safe_radius_m` of the taught pose for more than `RISK_POSTERIOR` of the particles,
+        or more than `RISK_PLAUSIBLE` of the plausible set (`guard`, `plausible_offsets`;
+        without it `RISK_PRIOR` of the prior's offsets); if none is left, the least risky.
+        The chosen target's two risks are kept in `last_risks`."""
         x, w = self.particles, self.weights()
         u0 = self.tip_over_hole(x)
         mean = -(w @ u0)
@@ -887,8 +891,8 @@ class ContactFilter:
         plausible_o, plausible_w = self.plausible_offsets() if self.guard else (None, None)
         scale_h = 3.0 * self.model.height_std_m_
         scale_c = 2.0 * self.model.support_std_m_
-        best, best_score = None, np.inf
-        safest, lowest = mean, np.inf
+        best, best_score, best_risks = None, np.inf, (0.0, 0.0)
+        safest, lowest, safest_risks = mean, np.inf, (0.0, 0.0)
         prior_o = self._prior_offsets
         for t in holes:
             risk_post = float(np.mean(np.hypot(*(sub[:, 0:2] + t).T) > safe_radius_m))
@@ -898,7 +902,8 @@ class ContactFilter:
                 risk_prior = float(plausible_w @ (np.hypot(*(plausible_o + t).T)
                                                   > safe_radius_m))
             if risk_post + risk_prior < lowest:
-                safest, lowest = t, risk_post + risk_prior
+                safest, lowest, safest_risks = t, risk_post + risk_prior, (risk_post,
+                                                                          risk_prior)
             if risk_post > RISK_POSTERIOR or risk_prior > (RISK_PLAUSIBLE if self.guard
                                                             else RISK_PRIOR):
                 continue
@@ -914,7 +919,8 @@ class ContactFilter:
             spread = w.T @ (sub_u0 ** 2).sum(axis=1) - (centre ** 2).sum(axis=1)
             score = float(np.mean(np.where(inserted, 0.0, spread)))
             if score < best_score:
-                best, best_score = t, score
+                best, best_score, best_risks = t, score, (risk_post, risk_prior)
+        self.last_risks = safest_risks if best is None else best_risks
         return safest if best is None else best
 
 
