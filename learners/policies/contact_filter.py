@@ -61,6 +61,10 @@ RISK_POSTERIOR, RISK_PRIOR = 0.02, 0.25
 # best hypothesis found; and the share of it a candidate may take past the limit.
 PLAUSIBLE_DRAWS, PLAUSIBLE_NATS, RISK_PLAUSIBLE = 4000, 8.0, 0.1
 RING_STEPS_M = (0.003, 0.006)  # the lengths of the candidate steps around the tip (m)
+# Half and ring steps only while the posterior of the hole's place is wider than this (m rms;
+# Why: with a narrow one the move to the hole inserts, and a step that promises a split of the
+# nuisances only spends probes); never within REPEAT_GAP_M of an earlier probe.
+WIDE_POSTERIOR_M, REPEAT_GAP_M = 0.002, 0.0005
 ESS_FRACTION = 0.3  # tempering steps and resampling keep this share of effective particles
 SOFT_WRIST_NM_PER_RAD = 1000.0  # below this a wrist counts as soft (rotates under the moment)
 POSE_SIZE = 6  # observe_pose: commanded x y z, measured x y z (m)
@@ -875,7 +879,8 @@ class ContactFilter:
                                                                 replace=False)]
         sub, sub_u0 = x[pick], u0[pick]
         holes = np.vstack([mean, -u0[rng.choice(len(x), size=candidates, p=w)]])
-        if self.half_steps:
+        spread_o = float(np.sqrt(w @ ((u0 - w @ u0) ** 2).sum(axis=1)))
+        if self.half_steps and spread_o > WIDE_POSTERIOR_M:
             # Half steps from where the tip is, toward each candidate (Why: from a corner,
             # or between two modes, the full move to either mode's hole is too risky, and
             # probing the mean again reads nothing new).
@@ -887,7 +892,12 @@ class ContactFilter:
             angles = np.arange(8) * np.pi / 4
             ring = np.concatenate([r * np.column_stack([np.cos(angles), np.sin(angles)])
                                    for r in RING_STEPS_M])
-            holes = np.vstack([holes, here + 0.5 * (holes - here), here + ring])
+            extra = np.vstack([here + 0.5 * (holes - here), here + ring])
+            # not where a probe already read (the model may promise a split that the
+            # contact does not give, and a repeated probe reads the same)
+            probed = np.array([r.moved for r in self.readings])
+            gap = np.hypot(*(extra[:, None, :] - probed[None]).transpose(2, 0, 1)).min(axis=1)
+            holes = np.vstack([holes, extra[gap > REPEAT_GAP_M]])
         plausible_o, plausible_w = self.plausible_offsets() if self.guard else (None, None)
         scale_h = 3.0 * self.model.height_std_m_
         scale_c = 2.0 * self.model.support_std_m_
