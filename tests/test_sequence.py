@@ -87,6 +87,52 @@ def test_divergence_guard_keeps_corner_starts_inside_the_limit() -> None:
             assert np.hypot(*(truth[0, 0:2] + target)) < limit, (corner, tilt, target)
 
 
+def _filter_at(truth: np.ndarray, n: int = 500) -> tuple[ContactFilter, Reading]:
+    """A filter whose particles all sit at `truth` (1, 10), with that state's noise-free
+    reading of a probe at the reset's pose."""
+    model = ContactFilterModel.load(MODEL)
+    config = build_config(mode="hover", observe_pose=True)
+    f = ContactFilter(model, config, Prior.for_config(config), n, np.random.default_rng(5))
+    height, support, _ = f.predict(truth, np.zeros(2))
+    reading = Reading(np.zeros(2), float(height[0]), support[0], False, 5.0)
+    f.readings = [reading]
+    f.particles = np.repeat(truth, n, axis=0)
+    f.free = np.zeros_like(f.particles, dtype=bool)
+    f.loglik = f.history_loglik(f.particles)
+    f.logw = np.zeros(n)
+    return f, reading
+
+
+def test_a_found_hole_is_probed_not_stepped_around() -> None:
+    """With the hole found (the posterior 0.4 mm per axis about the truth, on a 2° tilt, the
+    hole 7.2 mm from the tip), the guard lets the move to it through and no step around the
+    tip wins: the target is within 1 mm of the hole (the failure it would show: a guard or
+    candidate rule that refuses a found hole and steps around the tip to max_probes, as an
+    early version did on episodes, 25/40 tilted development episodes against 38/40; this
+    one-reading case does not reproduce that version's failure, it checks the property)."""
+    truth = np.zeros((1, 10))
+    truth[0, 0:2] = [0.006, -0.004]
+    truth[0, 2:4] = [0.03, 0.015]
+    f, _ = _filter_at(truth)
+    f.particles[:, 0:2] += np.random.default_rng(2).normal(0.0, 4e-4, (len(f.particles), 2))
+    f.loglik = f.history_loglik(f.particles)
+    safe = f.config.episode.divergence_limit_m - 5e-4
+    target = f.best_target(40, True, safe)
+    assert np.hypot(*(target + truth[0, 0:2])) < 1e-3, target
+
+
+def test_a_restart_keeps_the_better_search() -> None:
+    """A re-check restart that finds a worse best hypothesis than the particles had (here
+    they sit at the true state) is undone: the best history likelihood never falls."""
+    truth = np.zeros((1, 10))
+    truth[0, 0:2] = [-0.007, 0.003]
+    truth[0, 2:4] = [0.02, -0.01]
+    f, _ = _filter_at(truth)
+    before = float(f.loglik.max())
+    f._restart()
+    assert f.restarts == 1 and float(f.loglik.max()) >= before - 1e-9
+
+
 def _episode_actions(policy: ContactFilterPolicy, seed: int, probes: int) -> list[np.ndarray]:
     env = PegInHoleEnv(mode="hover", observe_pose=True, **TILT)
     obs, info = env.reset(seed=seed)
