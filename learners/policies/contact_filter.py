@@ -681,7 +681,7 @@ class ContactFilter:
                 self.logw = np.zeros(n)
             previous, increment = self._move(previous, increment, power)
         self.loglik = previous + increment
-        if (self.restarts < self.max_restarts and not self._restarting
+        if (self.restarts < self.max_restarts and not (self.recheck and self._restarting)
                 and self._misfits(increment)):
             self._restart()
 
