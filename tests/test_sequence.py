@@ -74,7 +74,7 @@ def test_divergence_guard_keeps_corner_starts_inside_the_limit() -> None:
             truth[0, 0:2] = corner
             truth[0, 2:4] = tilt * np.array([np.cos(2.0), np.sin(2.0)])
             f = ContactFilter(model, config, Prior.for_config(config), 1000,
-                              np.random.default_rng(3))
+                              np.random.default_rng(3), guard=True, half_steps=True)
             height, support, _ = f.predict(truth, np.zeros(2))
             f.update(Reading(np.zeros(2), float(height[0]), support[0], False, 5.0))
             target = f.best_target(40, True, safe)
@@ -92,7 +92,8 @@ def _filter_at(truth: np.ndarray, n: int = 500) -> tuple[ContactFilter, Reading]
     reading of a probe at the reset's pose."""
     model = ContactFilterModel.load(MODEL)
     config = build_config(mode="hover", observe_pose=True)
-    f = ContactFilter(model, config, Prior.for_config(config), n, np.random.default_rng(5))
+    f = ContactFilter(model, config, Prior.for_config(config), n, np.random.default_rng(5),
+                      guard=True, half_steps=True, recheck=True)
     height, support, _ = f.predict(truth, np.zeros(2))
     reading = Reading(np.zeros(2), float(height[0]), support[0], False, 5.0)
     f.readings = [reading]

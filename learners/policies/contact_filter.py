@@ -583,8 +583,8 @@ class ContactFilter:
 
     def __init__(self, model: ContactFilterModel, config: PegInHoleConfig, prior: Prior,
                  n_particles: int, rng: np.random.Generator, use_pose: bool = True,
-                 moves: int = 4, pool: int = 8, spread: float = 1.0, guard: bool = True,
-                 half_steps: bool = True, recheck: bool = True) -> None:
+                 moves: int = 4, pool: int = 8, spread: float = 1.0, guard: bool = False,
+                 half_steps: bool = False, recheck: bool = False) -> None:
         self.model, self.config, self.prior = model, config, prior
         self.guard, self.half_steps = guard, half_steps
         geometry = self.geometry = Geometry.from_config(config)
@@ -956,7 +956,8 @@ class ContactFilterPolicy:
                  n_particles: int = 4000, seed: int = 0, use_pose: bool = True,
                  use_history: bool = True, active: bool = True, moves: int = 4,
                  candidates: int = 40, prior_margin: float = 1.5, spread: float = 1.0,
-                 guard: bool = True, half_steps: bool = True, recheck: bool = True) -> None:
+                 guard: bool = False, half_steps: bool = False, recheck: bool = False
+                 ) -> None:
         self.guard, self.half_steps, self.recheck = guard, half_steps, recheck
         self.model = model
         self.config = config
