@@ -65,7 +65,6 @@ RING_STEPS_M = (0.003, 0.006)  # the lengths of the candidate steps around the t
 # Why: with a narrow one the move to the hole inserts, and a step that promises a split of the
 # nuisances only spends probes); never within REPEAT_GAP_M of an earlier probe.
 WIDE_POSTERIOR_M, REPEAT_GAP_M = 0.002, 0.0005
-WIDE_STEP_M = 0.0  # with the guard, the longest move while the posterior is wide (m; 0: none)
 ESS_FRACTION = 0.3  # tempering steps and resampling keep this share of effective particles
 SOFT_WRIST_NM_PER_RAD = 1000.0  # below this a wrist counts as soft (rotates under the moment)
 POSE_SIZE = 6  # observe_pose: commanded x y z, measured x y z (m)
@@ -1002,13 +1001,6 @@ class ContactFilterPolicy:
         self.filter.update(reading)
         safe = self.config.episode.divergence_limit_m - 5e-4
         target = self.filter.best_target(self.candidates, self.active, safe)
-        if self.guard and WIDE_STEP_M > 0 and self.filter.hole_spread() > WIDE_POSTERIOR_M:
-            # while the hole's place is wide, short steps (Why: from a corner a wrong move
-            # of 2-4 mm crosses the limit, and each probe on the way can correct the belief)
-            here = reading.moved
-            step = np.hypot(*(target - here))
-            if step > WIDE_STEP_M:
-                target = here + (target - here) * (WIDE_STEP_M / step)
         limit = self.config.episode.divergence_limit_m - 1e-3
         size = np.hypot(*target)
         if size > limit:  # never command past the divergence limit around the estimate
