@@ -5,6 +5,9 @@ What would make these fail, and the measured margins (this machine, MuJoCo 3.x):
 - contact model: a tilted face's support point is its lowest rim point (exact), a flat face
   rests at the height of the plate under its axis, and a peg within the clearance fits.
 - determinism: the same seed gives the same actions, bit for bit.
+- contact-filter-guarded's mechanisms: from corner starts the divergence guard keeps at most
+  RISK_PLAUSIBLE of its plausible set (and the true offset) inside the limit; a found hole is
+  probed, not stepped around; a re-check restart never lowers the best history likelihood.
 - end to end, a hole tilted a fixed 2° (toward 40°), the same 6 episodes for both: the contact
   filter inserts 6/6 (bound >= 5), the closed form reading one wrench (analytic) 2/6 (bound
   <= 3). On 40 episodes of the table's list (results/CONTACT_FILTER.md): 37/40 against 4/40,
