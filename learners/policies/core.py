@@ -244,7 +244,7 @@ CONTACT_FILTER_ABLATION = {
     "contact-filter-history": {"use_history": True, "use_pose": True, "active": False},
     "contact-filter": {},  # + the active choice of the next probe
     # + a divergence guard over a plausible set, half and ring steps, re-check restarts
-    # (results/CONTACT_FILTER.md, "development set"): measured no better, not the default
+    # (results/CONTACT_FILTER.md, "development set"): not clearly better, not the default
     "contact-filter-guarded": {"guard": True, "half_steps": True, "recheck": True},
 }
 POLICY_NAMES = ("lfd", "analytic", "gp-sign", "gp-regression", "gp-transient", "spiral", "rl",
