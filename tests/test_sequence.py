@@ -5,6 +5,9 @@ What would make these fail, and the measured margins (this machine, MuJoCo 3.x):
 - contact model: a tilted face's support point is its lowest rim point (exact), a flat face
   rests at the height of the plate under its axis, and a peg within the clearance fits.
 - determinism: the same seed gives the same actions, bit for bit.
+- contact-filter-guarded's mechanisms: from corner starts the divergence guard keeps at most
+  RISK_PLAUSIBLE of its plausible set (and the true offset) inside the limit; a found hole is
+  probed, not stepped around; a re-check restart never lowers the best history likelihood.
 - end to end, a hole tilted a fixed 2° (toward 40°), the same 6 episodes for both: the contact
   filter inserts 6/6 (bound >= 5), the closed form reading one wrench (analytic) 2/6 (bound
   <= 3). On 40 episodes of the table's list (results/CONTACT_FILTER.md): 37/40 against 4/40,
@@ -20,10 +23,14 @@ import numpy as np
 
 from learners.policies.analytic import AnalyticPolicy
 from learners.policies.contact_filter import (
+    RISK_PLAUSIBLE,
+    ContactFilter,
     ContactFilterModel,
     ContactFilterPolicy,
     Geometry,
     LeverTable,
+    Prior,
+    Reading,
     contact_model,
 )
 from peg_env.config import build_config
@@ -53,6 +60,81 @@ def test_contact_model_point_and_flat_and_fit() -> None:
     np.testing.assert_allclose(flat.height, [0.0], atol=1e-15)
     inside = contact_model(np.array([[0.0005, 0.0]]), tilt, np.zeros((1, 2)), geo, levers)
     assert inside.fits[0]
+
+
+def test_divergence_guard_keeps_corner_starts_inside_the_limit() -> None:
+    """From a corner of the error square (|o| 13-14 mm: a 1-2 mm wrong move crosses the
+    15 mm limit), after one noise-free reading, on a flat and a 2° tilted plate: the chosen
+    move keeps at most RISK_PLAUSIBLE of the plausible set past the limit (and the reported
+    risks are those of the move), and the true offset stays inside the limit (the guard's
+    safe radius is 0.5 mm inside it, and its allowance is a share of the set, not zero)."""
+    model = ContactFilterModel.load(MODEL)
+    config = build_config(mode="hover", observe_pose=True)
+    safe = config.episode.divergence_limit_m - 5e-4
+    for corner in ([0.0095, 0.009], [-0.0098, 0.0092], [0.0099, -0.0097]):
+        for tilt in (0.0, float(np.radians(2.0))):
+            truth = np.zeros((1, 10))
+            truth[0, 0:2] = corner
+            truth[0, 2:4] = tilt * np.array([np.cos(2.0), np.sin(2.0)])
+            f = ContactFilter(model, config, Prior.for_config(config), 1000,
+                              np.random.default_rng(3), guard=True, half_steps=True)
+            height, support, _ = f.predict(truth, np.zeros(2))
+            f.update(Reading(np.zeros(2), float(height[0]), support[0], False, 5.0))
+            target = f.best_target(40, True, safe)
+            offsets, w = f.plausible_offsets()
+            assert abs(w.sum() - 1.0) < 1e-9  # the set is never empty after one reading
+            risk = float(w @ (np.hypot(*(offsets + target).T) > safe))
+            assert risk <= RISK_PLAUSIBLE + 0.02, (corner, tilt, risk)
+            assert abs(f.last_risks[1] - risk) < 0.02, (f.last_risks, risk)
+            limit = config.episode.divergence_limit_m
+            assert np.hypot(*(truth[0, 0:2] + target)) < limit, (corner, tilt, target)
+
+
+def _filter_at(truth: np.ndarray, n: int = 500) -> tuple[ContactFilter, Reading]:
+    """A filter whose particles all sit at `truth` (1, 10), with that state's noise-free
+    reading of a probe at the reset's pose."""
+    model = ContactFilterModel.load(MODEL)
+    config = build_config(mode="hover", observe_pose=True)
+    f = ContactFilter(model, config, Prior.for_config(config), n, np.random.default_rng(5),
+                      guard=True, half_steps=True, recheck=True)
+    height, support, _ = f.predict(truth, np.zeros(2))
+    reading = Reading(np.zeros(2), float(height[0]), support[0], False, 5.0)
+    f.readings = [reading]
+    f.particles = np.repeat(truth, n, axis=0)
+    f.free = np.zeros_like(f.particles, dtype=bool)
+    f.loglik = f.history_loglik(f.particles)
+    f.logw = np.zeros(n)
+    return f, reading
+
+
+def test_a_found_hole_is_probed_not_stepped_around() -> None:
+    """With the hole found (the posterior 0.4 mm per axis about the truth, on a 2° tilt, the
+    hole 7.2 mm from the tip), the guard lets the move to it through and no step around the
+    tip wins: the target is within 1 mm of the hole (the failure it would show: a guard or
+    candidate rule that refuses a found hole and steps around the tip to max_probes, as an
+    early version did on episodes, 25/40 tilted development episodes against 38/40; this
+    one-reading case does not reproduce that version's failure, it checks the property)."""
+    truth = np.zeros((1, 10))
+    truth[0, 0:2] = [0.006, -0.004]
+    truth[0, 2:4] = [0.03, 0.015]
+    f, _ = _filter_at(truth)
+    f.particles[:, 0:2] += np.random.default_rng(2).normal(0.0, 4e-4, (len(f.particles), 2))
+    f.loglik = f.history_loglik(f.particles)
+    safe = f.config.episode.divergence_limit_m - 5e-4
+    target = f.best_target(40, True, safe)
+    assert np.hypot(*(target + truth[0, 0:2])) < 1e-3, target
+
+
+def test_a_restart_keeps_the_better_search() -> None:
+    """A re-check restart that finds a worse best hypothesis than the particles had (here
+    they sit at the true state) is undone: the best history likelihood never falls."""
+    truth = np.zeros((1, 10))
+    truth[0, 0:2] = [-0.007, 0.003]
+    truth[0, 2:4] = [0.02, -0.01]
+    f, _ = _filter_at(truth)
+    before = float(f.loglik.max())
+    f._restart()
+    assert f.restarts == 1 and float(f.loglik.max()) >= before - 1e-9
 
 
 def _episode_actions(policy: ContactFilterPolicy, seed: int, probes: int) -> list[np.ndarray]:

@@ -56,6 +56,15 @@ _LOCAL_STEP = np.array([3e-4, 3e-4, 3e-3, 3e-3, 3e-3, 3e-3, 3e-4, 3e-4, 0.0, 0.0
 # limit for more than this share of the particles, or of the prior's offsets (a defence against
 # a confident but wrong posterior: the first probes on a tilted part are ambiguous).
 RISK_POSTERIOR, RISK_PRIOR = 0.02, 0.25
+# The divergence guard's plausible set: of a fixed uniform draw of offsets (each with the
+# nuisances of a particle), those whose history log-likelihood is within PLAUSIBLE_NATS of the
+# best hypothesis found; and the share of it a candidate may take past the limit.
+PLAUSIBLE_DRAWS, PLAUSIBLE_NATS, RISK_PLAUSIBLE = 4000, 8.0, 0.1
+RING_STEPS_M = (0.003, 0.006)  # the lengths of the candidate steps around the tip (m)
+# Half and ring steps only while the posterior of the hole's place is wider than this (m rms;
+# Why: with a narrow one the move to the hole inserts, and a step that promises a split of the
+# nuisances only spends probes); never within REPEAT_GAP_M of an earlier probe.
+WIDE_POSTERIOR_M, REPEAT_GAP_M = 0.002, 0.0005
 ESS_FRACTION = 0.3  # tempering steps and resampling keep this share of effective particles
 SOFT_WRIST_NM_PER_RAD = 1000.0  # below this a wrist counts as soft (rotates under the moment)
 POSE_SIZE = 6  # observe_pose: commanded x y z, measured x y z (m)
@@ -573,14 +582,19 @@ class ContactFilter:
 
     def __init__(self, model: ContactFilterModel, config: PegInHoleConfig, prior: Prior,
                  n_particles: int, rng: np.random.Generator, use_pose: bool = True,
-                 moves: int = 4, pool: int = 8, spread: float = 1.0) -> None:
+                 moves: int = 4, pool: int = 8, spread: float = 1.0, guard: bool = False,
+                 half_steps: bool = False, recheck: bool = False) -> None:
         self.model, self.config, self.prior = model, config, prior
+        self.guard, self.half_steps = guard, half_steps
         geometry = self.geometry = Geometry.from_config(config)
         self.levers = model.levers(geometry)
         self.rng, self.use_pose, self.moves, self.pool = rng, use_pose, moves, pool
-        self.restarts, self.max_restarts = 0, 2
+        self.restarts, self.max_restarts = 0, 2 + int(recheck)
+        self.recheck, self._restarting = recheck, False
         self.spread = spread
         self._prior_offsets = prior.sample(2000, np.random.default_rng(0))[0][:, 0:2]
+        # the guard's offsets: a fixed uniform draw over the prior's square
+        self._plausible_o = prior.sample(PLAUSIBLE_DRAWS, np.random.default_rng(1))[0][:, 0:2]
         self.particles, self.free = prior.sample(n_particles, rng)
         self.loglik = np.zeros(n_particles)  # each particle's log-likelihood of the history
         self.logw = np.zeros(n_particles)  # importance weights since the last resample
@@ -667,8 +681,22 @@ class ContactFilter:
                 self.logw = np.zeros(n)
             previous, increment = self._move(previous, increment, power)
         self.loglik = previous + increment
-        if self.restarts < self.max_restarts and increment.max() < self._misfit_loglik():
+        if (self.restarts < self.max_restarts and not (self.recheck and self._restarting)
+                and self._misfits(increment)):
             self._restart()
+
+    def _misfits(self, increment: NDArray[np.float64]) -> bool:
+        """No particle explains the newest reading, or (`recheck`) the best particle of the
+        whole history misfits one of its readings (Why: a settled wrong hypothesis, kept
+        because the outlier term tolerates a misfit reading, is the max_probes failure;
+        the true state, when found, explains every reading)."""
+        misfit = self._misfit_loglik()
+        if increment.max() < misfit:
+            return True
+        if not self.recheck or len(self.readings) < 2:
+            return False
+        best = self.particles[int(np.argmax(self.loglik))][None]
+        return min(float(self._reading_loglik(best, r)[0]) for r in self.readings) < misfit
 
     def _misfit_loglik(self) -> float:
         """A reading's log-likelihood when its support point misses by 3 σ and its height by
@@ -690,13 +718,45 @@ class ContactFilter:
         the particles have settled in a hypothesis that the newest reading contradicts,
         and the true one has died out; this is rare and costs a pass over the history)."""
         readings = self.readings
+        saved = (self.particles, self.free, self.loglik, self.logw)
         self.restarts += 1
         n = len(self.particles)
         self.particles, self.free = self.prior.sample(n, self.rng)
         self.loglik, self.logw = np.zeros(n), np.zeros(n)
         self.readings = []
+        self._restarting = True
         for reading in readings:
             self.update(reading)
+        self._restarting = False
+        if self.recheck and self.loglik.max() < saved[2].max():
+            # keep the better of the two searches (by the best history likelihood)
+            self.particles, self.free, self.loglik, self.logw = saved
+
+    def plausible_offsets(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The divergence guard's plausible offsets o and their weights: a fixed uniform draw
+        of o over the prior's square, each paired with the nuisances (tilts, grasp, flags) of
+        a particle drawn by weight, kept (weight 1) if its history log-likelihood is within
+        `PLAUSIBLE_NATS` of the best hypothesis found (a particle or a draw; the weights are
+        all zero if no draw is). Why not the particles
+        alone: after ambiguous probes (over a tilted plate the offset along the plate's level
+        line is not seen until the face reaches the hole) they can sit in one part of a
+        split posterior, and a move that is safe for them takes the true offset past the
+        limit (a corner start, |o| 11-13 mm, needs only a 2-4 mm wrong move). The nuisances
+        are usually pinned down early (the heights give the tilt); the offset is not."""
+        n = len(self._plausible_o)
+        pick = _systematic(self.logw, self.rng)
+        pick = pick[np.arange(n) % len(pick)]
+        x = self.particles[pick].copy()
+        x[:, 0:2] = self._plausible_o
+        loglik = self.history_loglik(x)
+        best = max(float(loglik.max()), float(self.loglik.max()))
+        keep = (loglik >= best - PLAUSIBLE_NATS).astype(float)
+        return self._plausible_o, keep / max(keep.sum(), 1.0)
+
+    def hole_spread(self) -> float:
+        """The posterior's rms spread of the hole's place (m)."""
+        w, u0 = self.weights(), self.tip_over_hole(self.particles)
+        return float(np.sqrt(w @ ((u0 - w @ u0) ** 2).sum(axis=1)))
 
     def weights(self) -> NDArray[np.float64]:
         w = np.exp(self.logw - self.logw.max())
@@ -807,9 +867,13 @@ class ContactFilter:
         predicts weighs the others by how alike their predictions are (an insertion ends the
         search: spread 0). Why: after one probe on a tilted part the posterior is wide and
         often split, and the probe most likely to insert is a gamble where one that splits
-        the hypotheses is not. Candidates whose move would take the commanded wrist beyond
-        `safe_radius_m` of the taught pose for too many particles, or too many of the prior's
-        offsets, are dropped (`RISK_POSTERIOR`, `RISK_PRIOR`)."""
+        the hypotheses is not. Candidates: the mean, the holes of `candidates` particles,
+        and (`half_steps`) half steps toward each and known steps around the tip. The
+        divergence guard drops those whose move would take the commanded wrist beyond
+        `safe_radius_m` of the taught pose for more than `RISK_POSTERIOR` of the particles,
+        or more than `RISK_PLAUSIBLE` of the plausible set (`guard`, `plausible_offsets`;
+        without it `RISK_PRIOR` of the prior's offsets); if none is left, the least risky.
+        The chosen target's two risks are kept in `last_risks`."""
         x, w = self.particles, self.weights()
         u0 = self.tip_over_hole(x)
         mean = -(w @ u0)
@@ -820,17 +884,42 @@ class ContactFilter:
                                                                 replace=False)]
         sub, sub_u0 = x[pick], u0[pick]
         holes = np.vstack([mean, -u0[rng.choice(len(x), size=candidates, p=w)]])
+        if self.half_steps and self.hole_spread() > WIDE_POSTERIOR_M:
+            # Half steps from where the tip is, toward each candidate (Why: from a corner,
+            # or between two modes, the full move to either mode's hole is too risky, and
+            # probing the mean again reads nothing new).
+            # And steps of known length in 8 directions (Why: over a tilted plate the
+            # hypotheses that every probe so far leaves standing lie along the plate's
+            # level line, where the particles' holes all are; a step across it, bringing
+            # the face's lowest point over one hypothesis' hole, splits them).
+            here = self.readings[-1].moved
+            angles = np.arange(8) * np.pi / 4
+            ring = np.concatenate([r * np.column_stack([np.cos(angles), np.sin(angles)])
+                                   for r in RING_STEPS_M])
+            extra = np.vstack([here + 0.5 * (holes - here), here + ring])
+            # not where a probe already read (the model may promise a split that the
+            # contact does not give, and a repeated probe reads the same)
+            probed = np.array([r.moved for r in self.readings])
+            gap = np.hypot(*(extra[:, None, :] - probed[None]).transpose(2, 0, 1)).min(axis=1)
+            holes = np.vstack([holes, extra[gap > REPEAT_GAP_M]])
+        plausible_o, plausible_w = self.plausible_offsets() if self.guard else (None, None)
         scale_h = 3.0 * self.model.height_std_m_
         scale_c = 2.0 * self.model.support_std_m_
-        best, best_score = None, np.inf
-        safest, lowest = mean, np.inf
+        best, best_score, best_risks = None, np.inf, (0.0, 0.0)
+        safest, lowest, safest_risks = mean, np.inf, (0.0, 0.0)
         prior_o = self._prior_offsets
         for t in holes:
             risk_post = float(np.mean(np.hypot(*(sub[:, 0:2] + t).T) > safe_radius_m))
-            risk_prior = float(np.mean(np.hypot(*(prior_o + t).T) > safe_radius_m))
+            if plausible_o is None:
+                risk_prior = float(np.mean(np.hypot(*(prior_o + t).T) > safe_radius_m))
+            else:
+                risk_prior = float(plausible_w @ (np.hypot(*(plausible_o + t).T)
+                                                  > safe_radius_m))
             if risk_post + risk_prior < lowest:
-                safest, lowest = t, risk_post + risk_prior
-            if risk_post > RISK_POSTERIOR or risk_prior > RISK_PRIOR:
+                safest, lowest, safest_risks = t, risk_post + risk_prior, (risk_post,
+                                                                          risk_prior)
+            if risk_post > RISK_POSTERIOR or risk_prior > (RISK_PLAUSIBLE if self.guard
+                                                            else RISK_PRIOR):
                 continue
             height, support, inserted = self.predict(sub, t)
             y = np.column_stack([height / scale_h, support / scale_c])
@@ -844,7 +933,8 @@ class ContactFilter:
             spread = w.T @ (sub_u0 ** 2).sum(axis=1) - (centre ** 2).sum(axis=1)
             score = float(np.mean(np.where(inserted, 0.0, spread)))
             if score < best_score:
-                best, best_score = t, score
+                best, best_score, best_risks = t, score, (risk_post, risk_prior)
+        self.last_risks = safest_risks if best is None else best_risks
         return safest if best is None else best
 
 
@@ -864,8 +954,10 @@ class ContactFilterPolicy:
     def __init__(self, model: ContactFilterModel, config: PegInHoleConfig,
                  n_particles: int = 4000, seed: int = 0, use_pose: bool = True,
                  use_history: bool = True, active: bool = True, moves: int = 4,
-                 candidates: int = 40, prior_margin: float = 1.5, spread: float = 1.0
+                 candidates: int = 40, prior_margin: float = 1.5, spread: float = 1.0,
+                 guard: bool = False, half_steps: bool = False, recheck: bool = False
                  ) -> None:
+        self.guard, self.half_steps, self.recheck = guard, half_steps, recheck
         self.model = model
         self.config = config
         self.n_particles = n_particles
@@ -894,7 +986,9 @@ class ContactFilterPolicy:
 
     def _new_filter(self) -> ContactFilter:
         return ContactFilter(self.model, self.config, self.prior, self.n_particles, self._rng,
-                             self.use_pose, self.moves, spread=self.spread)
+                             self.use_pose, self.moves, spread=self.spread,
+                             guard=self.guard, half_steps=self.half_steps,
+                             recheck=self.recheck)
 
     def act(self, obs: NDArray[np.float32], info: dict[str, Any]) -> NDArray[np.float64]:
         pose = np.asarray(obs[-POSE_SIZE:], dtype=float)
