@@ -213,6 +213,10 @@ def collect_command(
     address: Annotated[str | None, typer.Option(
         help="With --backend ray: an existing Ray cluster, auto or host:port (default: a "
              "private local Ray with --workers CPUs).")] = None,
+    hole_region: Annotated[tuple[float, float] | None, typer.Option(
+        help="X Y [m]: also move the hole per probe, uniformly over an X by Y rectangle "
+             "centred on its nominal position (the moving-hole protocol's region is 0.12 0.10); "
+             "default: every probe at the nominal hole, as in the paper.")] = None,
     config: ConfigOption = None,
     set_: SetOption = None,
 ) -> None:
@@ -230,7 +234,7 @@ def collect_command(
     resolved = _config(config, set_)
     try:
         plan = uniform_plan(resolved, n, seed, traces=traces, chunk_size=chunk_size,
-                            trace_rate_hz=trace_rate)
+                            trace_rate_hz=trace_rate, hole_region_m=hole_region)
     except ValueError as exc:
         raise typer.BadParameter(str(exc)) from None
     session, runner, backend_error = _collect_backend(backend, address, workers)
@@ -241,7 +245,8 @@ def collect_command(
 
     start = time.perf_counter()
     hint = ("interrupted; finished chunks are kept. Resume with: "
-            + _resume_command(out, n, seed, traces, chunk_size, config, set_, trace_rate))
+            + _resume_command(out, n, seed, traces, chunk_size, config, set_, trace_rate,
+                              hole_region))
     with _command_errors((FileExistsError, DatasetError, *backend_error), hint, bar), \
             session if session is not None else nullcontext():
         path = collect(plan, out, workers=workers, resume=resume, overwrite=overwrite,
@@ -270,7 +275,8 @@ def _collect_backend(backend: str, address: str | None, workers: int | None
 
 def _resume_command(out: Path, n: int, seed: int, traces: bool, chunk_size: int,
                     config: Path | str | None, sets: list[str] | None,
-                    trace_rate: float = 28.0) -> str:
+                    trace_rate: float = 28.0,
+                    hole_region: tuple[float, float] | None = None) -> str:
     """The exact `pih collect` command that finishes an interrupted collection: every option
     that shapes the plan (size, seed, traces, chunk size, config, overrides) is repeated."""
     import shlex
@@ -279,6 +285,8 @@ def _resume_command(out: Path, n: int, seed: int, traces: bool, chunk_size: int,
              "--chunk-size", str(chunk_size)]
     if traces:
         words += ["--traces", "--trace-rate", f"{trace_rate:g}"]
+    if hole_region is not None:
+        words += ["--hole-region", *(f"{v!r}" for v in hole_region)]
     if config is not None:
         words += ["--config", str(config)]
     for pair in sets or []:

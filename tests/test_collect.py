@@ -142,3 +142,67 @@ def test_dataset_stores_each_probes_drawn_variant(tmp_path) -> None:
     friction = data.variant[:, names.index("friction")]
     lo, hi = config.variation.friction_range
     assert np.all((friction >= lo) & (friction <= hi)) and np.unique(friction).size == 6
+
+
+# uniform_plan(build_config(), 24, seed=5): sha256 of its offsets' then probe seeds' bytes at
+# a5c9173, before the hole region existed (the default plan must not move).
+DEFAULT_PLAN_SHA256 = "e4f0e96f1e776081d20da65422cf3d900ee2871ad1d09e28bd91c6958587bc28"
+
+
+def _plan_digest(plan) -> str:
+    import hashlib
+
+    return hashlib.sha256(plan.offsets.tobytes() + plan.probe_seeds.tobytes()).hexdigest()
+
+
+def test_default_plan_keeps_the_hole_nominal_and_its_draws(reference: Path) -> None:
+    plan = uniform_plan(build_config(), N, seed=5, chunk_size=CHUNK)
+    assert plan.hole_xy is None and _plan_digest(plan) == DEFAULT_PLAN_SHA256
+    assert "hole_xy" not in _arrays(reference) and load_dataset(reference).hole_xy is None
+
+
+def test_hole_region_draws_the_hole_per_probe_and_probes_there(tmp_path: Path) -> None:
+    from learners.data import collect as collect_module
+
+    config = build_config()
+    nominal = uniform_plan(config, 200, seed=5)
+    moved = uniform_plan(config, 200, seed=5, hole_region_m=(0.12, 0.10))
+    # same offsets and seeds: only the hole differs; uniform over the 12 x 10 cm rectangle
+    assert _plan_digest(moved) == _plan_digest(nominal)
+    assert moved.fingerprint() != nominal.fingerprint()
+    holes = moved.hole_xy
+    assert holes.shape == (200, 2)
+    assert np.all(np.abs(holes) <= [0.06, 0.05]) and np.all(np.ptp(holes, axis=0) > [0.1, 0.08])
+    # each probe's reset puts the hole where the plan says (the env's own record of it)
+    collect_module._worker_init(config.to_dict())
+    env = collect_module._WORKER_ENV
+    for k in range(2):
+        job = (0, moved.offsets[k:k + 1], moved.probe_seeds[k:k + 1], False, TRACE_RATE_HZ,
+               holes[k:k + 1])
+        collect_module._run_chunk(job)
+        np.testing.assert_array_equal(env.physics.data.mocap_pos[env.physics._mocap][:2],
+                                      holes[k])
+    # the file stores the positions; the wrist's physics do not depend on them (results/
+    # README.md), so its wrenches at the same offsets match the nominal collection's (to
+    # rounding in the contact solve, ~1e-5 N)
+    small = uniform_plan(config, 3, seed=5, hole_region_m=(0.12, 0.10))
+    data = load_dataset(collect(small, tmp_path / "moved.npz", workers=1))
+    np.testing.assert_array_equal(data.hole_xy, small.hole_xy)
+    plain = load_dataset(collect(uniform_plan(config, 3, seed=5), tmp_path / "nominal.npz",
+                                 workers=1))
+    np.testing.assert_allclose(data.wrench, plain.wrench, atol=1e-4)  # N, N·m (5 N push)
+    np.testing.assert_array_equal(data.offset, plain.offset)
+
+
+@pytest.mark.parametrize("region", [(0.1,), (-0.01, 0.1), (float("nan"), 0.1)])
+def test_bad_hole_region_is_refused(region) -> None:
+    with pytest.raises(ValueError, match="hole_region_m"):
+        uniform_plan(build_config(), 5, seed=0, hole_region_m=region)
+
+
+def test_resume_hint_repeats_the_hole_region() -> None:
+    from cli import _resume_command
+
+    hint = _resume_command(Path("p.npz"), 10, 0, False, 25, "panda", None,
+                           hole_region=(0.12, 0.1))
+    assert "--hole-region 0.12 0.1 " in hint

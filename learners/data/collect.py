@@ -21,6 +21,8 @@ File format (schema 1), an `.npz` readable with plain `np.load(path)` (no pickle
   `variant` (N, K) float64: the task variant each probe ran under (drawn per probe by a
   `variation` config), columns named by `meta["variant_names"]` with their units (all three
   optional: files written before they existed lack them);
+- optional `hole_xy` (N, 2) float64: where the hole stood for each probe, x, y [m] from its
+  nominal position, only in a collection that moves the hole (`hole_region_m`);
 - optional `trace_wrench` (N, T, 6) float32, `trace_time_s` (N, T) float32 and `trace_length`
   (N,) int64: each probe's wrench at `trace_rate_hz` (28 Hz, or 280 Hz = every control tick,
   which serves every prefix length of the transient study), zero-padded;
@@ -36,7 +38,7 @@ import shutil
 import time
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import closing
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -74,7 +76,8 @@ _CHUNK_KEYS: dict[str, tuple[str, int]] = {
     "probe_seed": ("i", 1), "duration_s": ("f", 1)}
 _OPTIONAL_KEYS: dict[str, tuple[str, int]] = {
     "contact_start_s": ("f", 1), "contact_time_stop": ("b", 1), "variant": ("f", 2),
-    "trace_wrench": ("f", 3), "trace_time_s": ("f", 2), "trace_length": ("i", 1)}
+    "trace_wrench": ("f", 3), "trace_time_s": ("f", 2), "trace_length": ("i", 1),
+    "hole_xy": ("f", 2)}
 CHUNK_LAYOUT = NpzLayout(kind="collection chunk", keys=_CHUNK_KEYS, optional=_OPTIONAL_KEYS,
                          error=DatasetError)
 DATASET_LAYOUT = NpzLayout(kind="dataset", keys={**_CHUNK_KEYS, "meta": ("U", 0)},
@@ -92,6 +95,7 @@ class CollectionPlan:
     traces: bool
     chunk_size: int = CHUNK_SIZE
     trace_rate_hz: float = TRACE_RATE_HZ  # Hz, sample rate of stored traces
+    hole_xy: NDArray[np.float64] | None = None  # (N, 2) m, the hole per probe; None: nominal
 
     @property
     def n_probes(self) -> int:
@@ -109,19 +113,38 @@ class CollectionPlan:
         h.update(f"{self.traces}/{self.chunk_size}".encode())
         if self.traces and self.trace_rate_hz != TRACE_RATE_HZ:  # older plans stay resumable
             h.update(f"/{self.trace_rate_hz}".encode())
+        if self.hole_xy is not None:  # plans at the nominal hole keep their fingerprint
+            h.update(b"hole_xy" + np.ascontiguousarray(self.hole_xy).tobytes())
         return h.hexdigest()
 
 
 def uniform_plan(config: PegInHoleConfig, n_probes: int, seed: int, traces: bool = False,
-                 chunk_size: int = CHUNK_SIZE, trace_rate_hz: float = TRACE_RATE_HZ
-                 ) -> CollectionPlan:
-    """The paper's plan: offsets drawn independently from U[-R, R] on x and y."""
+                 chunk_size: int = CHUNK_SIZE, trace_rate_hz: float = TRACE_RATE_HZ,
+                 hole_region_m: tuple[float, float] | None = None) -> CollectionPlan:
+    """The paper's plan: offsets drawn independently from U[-R, R] on x and y.
+
+    `hole_region_m` (m, full width x and depth y of a rectangle centred on the nominal hole):
+    also draw the hole's position per probe, uniformly over it, and reset each probe there as
+    the moving-hole protocol resets its episodes (`reset(options={"hole_xy": ...})`; its region
+    is `ProtocolConfig.region_x_m, region_y_m`, 0.12 x 0.10 m). On an arm the wrench at a given
+    offset depends on where the hole is, so a model trained at the nominal hole alone has not
+    seen the region. The positions are drawn after the offsets and probe seeds, which stay
+    those of the nominal plan; None (the default) keeps the hole nominal and the plan as it was.
+    """
     if n_probes < 1:
         raise ValueError(f"n_probes must be >= 1, got {n_probes}")
     rng = np.random.default_rng(seed)
     r = config.episode.offset_range_m
     offsets = rng.uniform(-r, r, size=(n_probes, 2))
-    return explicit_plan(config, offsets, seed, traces, rng, chunk_size, trace_rate_hz)
+    plan = explicit_plan(config, offsets, seed, traces, rng, chunk_size, trace_rate_hz)
+    if hole_region_m is None:
+        return plan
+    region = np.asarray(hole_region_m, dtype=float)
+    if region.shape != (2,) or not np.all(np.isfinite(region)) or np.any(region < 0):
+        raise ValueError(f"hole_region_m must be two finite widths >= 0 in metres (x, y), got "
+                         f"{hole_region_m!r}")
+    holes = rng.uniform(-region / 2, region / 2, size=(n_probes, 2))
+    return replace(plan, hole_xy=holes)
 
 
 def explicit_plan(config: PegInHoleConfig, offsets: NDArray[np.float64], seed: int,
@@ -149,7 +172,8 @@ def explicit_plan(config: PegInHoleConfig, offsets: NDArray[np.float64], seed: i
 _WORKER_ENV: Any = None
 _WORKER_CONFIG: dict[str, Any] | None = None
 
-ChunkJob = tuple[int, NDArray[np.float64], NDArray[np.int64], bool, float]
+ChunkJob = tuple[int, NDArray[np.float64], NDArray[np.int64], bool, float,
+                 NDArray[np.float64] | None]  # index, offsets, seeds, traces, rate, holes
 # Runs chunk jobs somewhere (config dict, jobs, workers) and yields (index, arrays) as they
 # finish, in any order: `_run_local` here, `run_chunks_on_ray` on Ray.
 ChunkRunner = Callable[[dict[str, Any], list[ChunkJob], int | None],
@@ -175,7 +199,7 @@ def run_chunk_job(config_dict: dict[str, Any], job: ChunkJob
 
 def _run_chunk(args: ChunkJob) -> tuple[int, dict[str, NDArray[Any]]]:
     """Probe every offset of one chunk on this process's env."""
-    index, offsets, seeds, traces, trace_rate_hz = args
+    index, offsets, seeds, traces, trace_rate_hz, holes = args
     env = _WORKER_ENV
     n = offsets.shape[0]
     out: dict[str, Any] = {
@@ -188,7 +212,10 @@ def _run_chunk(args: ChunkJob) -> tuple[int, dict[str, NDArray[Any]]]:
     trace_list = []
     stride = max(1, round(env.config.wrist.control_rate_hz / trace_rate_hz))
     for i in range(n):
-        env.reset(seed=int(seeds[i]), options={"offset": offsets[i]})
+        options = {"offset": offsets[i]}
+        if holes is not None:
+            options["hole_xy"] = holes[i]
+        env.reset(seed=int(seeds[i]), options=options)
         out["variant"][i] = list(env.variant_params().values())
         try:
             result = env.prober.probe(env.np_random, record=traces)
@@ -300,7 +327,8 @@ def _run_chunks(plan: CollectionPlan, chunks: list[range], todo: list[int],
                 ) -> Iterable[tuple[int, dict[str, NDArray[Any]]]]:
     jobs: list[ChunkJob] = [
         (i, plan.offsets[chunks[i].start:chunks[i].stop],
-         plan.probe_seeds[chunks[i].start:chunks[i].stop], plan.traces, plan.trace_rate_hz)
+         plan.probe_seeds[chunks[i].start:chunks[i].stop], plan.traces, plan.trace_rate_hz,
+         None if plan.hole_xy is None else plan.hole_xy[chunks[i].start:chunks[i].stop])
         for i in todo]
     return (runner or _run_local)(plan.config.to_dict(), jobs, workers)
 
@@ -346,6 +374,8 @@ def _assemble(plan: CollectionPlan, parts: Path, out: Path, created: str) -> Non
             arrays["trace_time_s"][row:row + m, :t] = p["trace_time_s"]
             row += m
         arrays["trace_length"] = np.concatenate([p["trace_length"] for p in pieces])
+    if plan.hole_xy is not None:
+        arrays["hole_xy"] = np.array(plan.hole_xy, dtype=float)
     meta = {
         "schema_version": SCHEMA_VERSION,
         "package": "pih",
@@ -382,6 +412,7 @@ class Dataset:
     contact_start_s: NDArray[np.float64] | None = None
     contact_time_stop: NDArray[np.bool_] | None = None
     variant: NDArray[np.float64] | None = None
+    hole_xy: NDArray[np.float64] | None = None  # (N, 2) m; None: every probe at the nominal hole
 
     def __len__(self) -> int:
         return int(self.offset.shape[0])
@@ -413,7 +444,7 @@ def load_dataset(path: str | Path) -> Dataset:
     if any(arrays[k].shape[0] != n for k in ARRAY_KEYS):
         raise DatasetError(f"{path}: arrays disagree on the number of probes ({n})")
     traces = {k: arrays[k] for k in TRACE_KEYS if k in arrays} or None
-    optional = {k: arrays.get(k) for k in OPTIONAL_KEYS}
+    optional = {k: arrays.get(k) for k in (*OPTIONAL_KEYS, "hole_xy")}
     return Dataset(traces=traces, meta=meta, **optional, **{k: arrays[k] for k in ARRAY_KEYS})
 
 
