@@ -53,10 +53,11 @@ ROWS: dict[str, tuple[str, str | None, bool]] = {
 }
 
 
-# What runs first: the rows the others are read against (nominal GP, the oracle's ceiling),
-# then the region-trained GP, then the baselines, the costliest last, then the transfer rows.
-RUN_ORDER = ("gp-sign (nominal)", "gp-regression (nominal)", "oracle", "gp-sign (region)",
-             "gp-regression (region)", "spiral", "contact-filter", "analytic", "lfd",
+# What runs first: gp-regression trained at the nominal hole, then the same policy trained over
+# the moving-hole region (the comparison that says why the protocols differ on the arm), then
+# gp-sign both ways, the oracle's ceiling, the baselines (the costliest last), the transfer rows.
+RUN_ORDER = ("gp-regression (nominal)", "gp-regression (region)", "gp-sign (nominal)",
+             "gp-sign (region)", "oracle", "spiral", "contact-filter", "analytic", "lfd",
              "gp-sign (wrist)", "gp-regression (wrist)")
 
 
@@ -129,19 +130,30 @@ def run_cell(work: Path, protocol: str, label: str, episodes: int,
 
 def _cell_text(s: dict[str, Any] | None) -> str:
     if s is None:
-        return "not run | | |"
+        return "not run | | | "
     lo, hi = s["wilson95"]
     failures = ", ".join(f"{k} {v}" for k, v in s["failures"].items()) or "none"
+    wall = f"{s['wall_s']:.0f}" if "wall_s" in s else ""
     return (f"{s['successes']}/{s['episodes']} [{lo:.2f}, {hi:.2f}] | "
-            f"{s['peak_force_n']['mean']:.0f} | {failures}")
+            f"{s['peak_force_n']['mean']:.0f} | {failures} | {wall}")
+
+
+def where(region: list[float] | None) -> str:
+    """Where a training set's hole stood."""
+    if region is None:
+        return "hole at its nominal position"
+    return f"hole drawn per probe over {region[0] * 1e2:g} x {region[1] * 1e2:g} cm"
 
 
 def write_table(results: Path, cells: dict[tuple[str, str], dict[str, Any]],
                 models: dict[str, dict[str, Any]], command: str) -> None:
     """TABLE_II.md (one line per row, both protocols) and TABLE_II.json (every summary)."""
     lines = [f"# Table II on the Panda\n\nCommand: `{command}` (benchmarks/arm_table.py).\n",
-             "| row | known-location | peak N mean | failures | moving-hole | peak N mean | "
-             "failures |", "|---|---|---|---|---|---|---|"]
+             "Successes with the Wilson 95 % interval, mean peak force reported by the sensor, "
+             "failures by reason, and the cell's wall time on this shared 2-core machine (one "
+             "process, nice 10).\n",
+             "| row | known-location | peak N mean | failures | wall s | moving-hole | "
+             "peak N mean | failures | wall s |", "|---|---|---|---|---|---|---|---|---|"]
     for label in ROWS:
         lines.append(f"| {label} | " + " | ".join(
             _cell_text(cells.get((p, label))) for p in PROTOCOLS) + " |")
@@ -150,7 +162,7 @@ def write_table(results: Path, cells: dict[tuple[str, str], dict[str, Any]],
     for name, m in models.items():
         lines.append(f"- {name}: RMSE x {m['rmse_x'] * 1e3:.2f} y {m['rmse_y'] * 1e3:.2f} mm, "
                      f"sign accuracy {m['sign_acc_x']:.3f} / {m['sign_acc_y']:.3f}, "
-                     f"hole region {m['hole_region_m']} m, collected in {m['collect_s']:.0f} s")
+                     f"{where(m['hole_region_m'])}, collected in {m['collect_s']:.0f} s")
     write_text_atomic(results / "TABLE_II.md", "\n".join(lines) + "\n")
     write_text_atomic(results / "TABLE_II.json", json.dumps(
         {"command": command, "models": models,
