@@ -175,7 +175,7 @@ def load_model(
 
     params = json_field(arrs, "params_json", path, LAYOUT)
     if isinstance(params, dict):
-        params = {**{k: v for k, v in LEGACY_PARAMS.items() if k not in params}, **params}
+        params = {**LEGACY_PARAMS, **params}
     known = set(model_cls().get_params())
     if set(params) != known:
         raise ModelFileError(

@@ -23,14 +23,16 @@ from learners.runtime.versions import software_versions
 
 __all__ = ["split_indices", "train_model", "save_trained", "recipe_digest"]
 
-#: Parameters that change how fast a model is fitted, not what it predicts.
+#: Parameters left out of the recipe: how fast a model is fitted (n_jobs, blas_threads), and
+#: the training seed (random_state), which every stage store already names on its own.
 _SPEED_PARAMS = ("n_jobs", "blas_threads", "random_state")
 
 
 def recipe_digest(**model_params: Any) -> str:
     """Eight hex digits naming what `train_model` fits with these parameters (the defaults when
     none are given): a stage store keyed by data alone would otherwise hand back a model
-    trained by an older recipe (the input floor of issue 21 changed every GP's predictions)."""
+    trained by an older recipe (switching on issue 21's input floor changes every GP's
+    predictions)."""
     params = {k: v for k, v in MisalignmentModel(**model_params).get_params().items()
               if k not in _SPEED_PARAMS}
     text = json.dumps(params, sort_keys=True, default=list)
