@@ -610,10 +610,7 @@ def sensor_study(
                         *([f"--probes {probes}"] if probes != 1200 else [])])
     with _command_errors((DatasetError,), "interrupted; finished evaluations are kept in "
                          f"{out}: rerun the same command to resume", progress):
-        aggregate = run_sensor_study(settings, out, None, workers, progress, typer.echo)
-        from learners.studies.sensor_robustness import write_report
-
-        write_report(aggregate, results, command)
+        run_sensor_study(settings, out, results, workers, progress, typer.echo, command)
     from learners.reporting.results_readme import write_results_readme
 
     typer.echo(f"wrote {results / 'SENSOR_ROBUSTNESS.md'}, {write_results_readme(results)}")

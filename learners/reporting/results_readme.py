@@ -117,20 +117,41 @@ def contact_filter_section(table: dict[str, Any], ablation: dict[str, Any] | Non
     return lines
 
 
-def sensor_section(aggregate: dict[str, Any]) -> list[str]:
-    """The GPs under every sensor preset, trained the old way and with the input floor
-    (`pih sensor-study`'s sensor_robustness.json)."""
-    s = aggregate["settings"]
-    rows = [r for r in aggregate["rows"] if r["axis"] == "preset"]
-    presets = list(dict.fromkeys(r["condition"] for r in rows))
+#: The sensor study's columns: the closed form, then each GP trained the old and the new way.
+SENSOR_POLICIES = ("analytic", "gp-sign (std)", "gp-sign (floor)", "gp-regression (std)",
+                   "gp-regression (floor)")
+
+
+def sensor_table(rows: list[dict[str, Any]], label: Any, first: str = "sensor") -> list[str]:
+    """One row per condition of `pih sensor-study` (`label(row)` names it), one column per
+    `SENSOR_POLICIES`: successes/episodes and the Wilson 95 % interval."""
+    keys = list(dict.fromkeys(r["condition"] for r in rows))
     by = {(r["condition"], r["policy"]): r for r in rows}
-    policies = ["analytic", "gp-sign (std)", "gp-sign (floor)", "gp-regression (std)",
-                "gp-regression (floor)"]
+    named = {r["condition"]: r for r in rows}
 
     def cell(r: dict[str, Any]) -> str:
         lo, hi = r["wilson95"]
         return f"{r['successes']}/{r['episodes']} [{lo:.2f}, {hi:.2f}]"
 
+    lines = [f"| {first} | " + " | ".join(SENSOR_POLICIES) + " |",
+             "|---|" + "---|" * len(SENSOR_POLICIES)]
+    for k in keys:
+        lines.append(f"| {label(named[k])} | " + " | ".join(
+            cell(by[(k, p)]) if (k, p) in by else "–" for p in SENSOR_POLICIES) + " |")
+    return lines
+
+
+def below_target(rows: list[dict[str, Any]], policy: str) -> list[str]:
+    """The conditions under which `policy` inserts less than the 97.5 % target."""
+    return [r["condition"] for r in rows
+            if r["policy"] == policy and r["success_rate"] < TARGET_RATE]
+
+
+def sensor_section(aggregate: dict[str, Any]) -> list[str]:
+    """The GPs under every sensor preset, trained the old way and with the input floor
+    (`pih sensor-study`'s sensor_robustness.json)."""
+    s = aggregate["settings"]
+    rows = [r for r in aggregate["rows"] if r["axis"] == "preset"]
     lines = ["## The GPs under a real sensor", "",
              "`pih sensor-study` (`SENSOR_ROBUSTNESS.md`, `fig_sensor_robustness.png`): gp-sign "
              f"and gp-regression trained on {s['probes']} noise-free nominal probes, with the "
@@ -138,13 +159,9 @@ def sensor_section(aggregate: dict[str, Any]) -> list[str]:
              "here still uses) or by the std with a floor of 0.01 N and 0.001 N·m, leaving out "
              "components that vary less (**floor**), evaluated under each sensor preset "
              "(known-location, hover start, fast contact model):", "",
-             "| preset | " + " | ".join(policies) + " |", "|---|" + "---|" * len(policies)]
-    for preset in presets:
-        lines.append(f"| {preset} | " + " | ".join(
-            cell(by[(preset, p)]) if (preset, p) in by else "–" for p in policies) + " |")
+             *sensor_table(rows, lambda r: r["condition"], first="preset")]
     for policy in ("gp-sign (floor)", "gp-regression (floor)"):
-        low = [p for p in presets if (p, policy) in by
-               and by[(p, policy)]["success_rate"] < TARGET_RATE]
+        low = below_target(rows, policy)
         lines += ["", f"- {policy}: {TARGET_RATE:.1%} or more under "
                   + ("every preset." if not low else f"every preset but {', '.join(low)}.")]
     return [*lines, ""]

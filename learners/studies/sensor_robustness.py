@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from learners.models.gp import DEFAULT_INPUT_FLOOR
+from learners.reporting.results_readme import SENSOR_POLICIES, below_target, sensor_table
 from peg_env.config import PegInHoleConfig, build_config, load_yaml, resolve_config_path
 
 __all__ = ["Condition", "StudySettings", "conditions", "run_sensor_study", "write_report"]
@@ -175,9 +176,10 @@ def input_report(data_path: Path, seed: int) -> dict[str, Any]:
 def run_sensor_study(settings: StudySettings, work: Path, results: Path | None = Path("results"),
                      workers: int | None = 1,
                      progress: Callable[[str, int, int], None] | None = None,
-                     log: Callable[[str], None] = print) -> dict[str, Any]:
+                     log: Callable[[str], None] = print,
+                     command: str = "pih sensor-study") -> dict[str, Any]:
     """Run (or resume) every evaluation, then write the report into `results` (None: only
-    return the aggregate)."""
+    return the aggregate); `command` is the one the report says regenerates it."""
     from learners.evaluation.evaluate import evaluate_policies
 
     work.mkdir(parents=True, exist_ok=True)
@@ -217,7 +219,7 @@ def run_sensor_study(settings: StudySettings, work: Path, results: Path | None =
                  "inputs": json.loads(inputs_path.read_text(encoding="utf-8")),
                  "rows": rows}
     if results is not None:
-        write_report(aggregate, results)
+        write_report(aggregate, results, command)
     return aggregate
 
 
@@ -233,8 +235,7 @@ def _model_summary(path: Path) -> dict[str, Any]:
                          if k != "fit_time_s"}}
 
 
-POLICY_ORDER = ("analytic", "gp-sign (std)", "gp-sign (floor)", "gp-regression (std)",
-                "gp-regression (floor)")
+POLICY_ORDER = SENSOR_POLICIES  # the report's columns
 WRENCH = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
 
 
@@ -247,23 +248,6 @@ def write_report(aggregate: dict[str, Any], results: Path,
     (results / "SENSOR_ROBUSTNESS.md").write_text(markdown(aggregate, command),
                                                   encoding="utf-8")
     figure(aggregate, results / "fig_sensor_robustness.png")
-
-
-def _cell(row: dict[str, Any]) -> str:
-    lo, hi = row["wilson95"]
-    return f"{row['successes']}/{row['episodes']} [{lo:.2f}, {hi:.2f}]"
-
-
-def _table(rows: Sequence[dict[str, Any]], label: Callable[[dict[str, Any]], str]) -> list[str]:
-    keys = list(dict.fromkeys(r["condition"] for r in rows))
-    by = {(r["condition"], r["policy"]): r for r in rows}
-    first = {r["condition"]: r for r in rows}
-    lines = ["| sensor | " + " | ".join(POLICY_ORDER) + " |",
-             "|---|" + "---|" * len(POLICY_ORDER)]
-    for k in keys:
-        cells = [_cell(by[(k, p)]) if (k, p) in by else "–" for p in POLICY_ORDER]
-        lines.append(f"| {label(first[k])} | " + " | ".join(cells) + " |")
-    return lines
 
 
 def markdown(aggregate: dict[str, Any], command: str) -> str:
@@ -291,11 +275,10 @@ def markdown(aggregate: dict[str, Any], command: str) -> str:
             "The whole preset (sensor and robot repeatability) over the paper's parameters. "
             f"{s['preset_episodes']} episodes per cell for analytic and the floor models, "
             f"{s['sweep_episodes']} for the std models (the comparison).", ""]
-    out += _table([r for r in rows if r["axis"] == "preset"], lambda r: r["condition"])
     presets = [r for r in rows if r["axis"] == "preset"]
+    out += sensor_table(presets, lambda r: r["condition"])
     for policy in ("gp-sign (floor)", "gp-regression (floor)"):
-        low = [r["condition"] for r in presets if r["policy"] == policy
-               and r["success_rate"] < 0.975]
+        low = below_target(presets, policy)
         out.append("")
         out.append(f"{policy}: >= 97.5 % under " + (
             "every preset." if not low else f"every preset but {', '.join(low)}."))
@@ -305,7 +288,7 @@ def markdown(aggregate: dict[str, Any], command: str) -> str:
             f"component, multiples of the FT 300's transport step {ft[STEP_KEYS[0]]} N and "
             f"{ft[STEP_KEYS[1]]} N·m, no noise. Every other sensor key is off (a fresh sample "
             "per control tick). Figure: `fig_sensor_robustness.png`.", ""]
-    out += _table([r for r in rows if r["axis"] != "preset"],
+    out += sensor_table([r for r in rows if r["axis"] != "preset"],
                   lambda r: f"{r['axis']} × {r['value']:g}")
     return "\n".join(out) + "\n"
 
@@ -320,7 +303,10 @@ def _inputs_section(inputs: dict[str, Any]) -> list[str]:
            "| | " + " | ".join(f"{w} [{u}]" for w, u in zip(WRENCH, unit, strict=True)) + " |",
            "|---|" + "---|" * 6,
            "| training std | " + " | ".join(f"{v:.2g}" for v in inputs["std"]) + " |"]
-    for name, values in inputs["length_scales"].items():
+    # In the fit's order, not the dict's: sensor_robustness.json is written with sorted keys.
+    order = [f"{kind} {axis}" for kind in ("regressor", "classifier") for axis in "xy"]
+    for name in sorted(inputs["length_scales"], key=order.index):
+        values = inputs["length_scales"][name]
         out.append(f"| {name} length scale | " + " | ".join(
             "–" if v is None else f"{v:.3g}" for v in values) + " |")
     out += ["", "| removed | sign accuracy x, y | RMSE x, y (mm) | fit warnings |",
