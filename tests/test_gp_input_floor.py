@@ -134,6 +134,6 @@ def test_a_training_set_below_the_floor_is_refused(train) -> None:
         MisalignmentModel(input_floor=(10.0, 10.0), **FAST).fit(W, D)
 
 
-def test_the_default_is_still_the_old_scaling(train) -> None:
-    """Until results/ is regenerated with the floor, every GP there was fitted without it."""
-    assert MisalignmentModel().input_floor is None
+def test_the_default_is_the_sensor_floor() -> None:
+    """Every recipe that does not say otherwise (train, sweep, variants) fits with the floor."""
+    assert MisalignmentModel().input_floor == DEFAULT_INPUT_FLOOR

@@ -143,9 +143,7 @@ def test_a_contact_margin_removes_the_landing_artefact() -> None:
     freezes 0.08-0.09 N of lateral force, and shifts the moments by up to 3.6 mN·m (1.8 % of
     1,193 nominal probes keep more than 0.03 N). A flat face on a flat plate has no such force.
     With a 20 µm margin the contact forms before the parts overlap, so the normal is the
-    plate's and the lateral force that of a clean landing (< 2 mN). The default still has the
-    artefact: removing it changes every probe's physics slightly, so it comes with the
-    regeneration of results/."""
+    plate's and the lateral force that of a clean landing (< 2 mN), so 20 µm is the default."""
     from peg_env.config import build_config
 
     lateral = {}
@@ -155,5 +153,5 @@ def test_a_contact_margin_removes_the_landing_artefact() -> None:
         env.close()
         assert all(r.converged and not r.inserted for r in results)
         lateral[margin] = [float(np.hypot(*r.wrench[:2])) for r in results]
-    assert max(lateral[0.0]) > 0.05, lateral  # the artefact, measured in the default model
+    assert max(lateral[0.0]) > 0.05, lateral  # the artefact, measured without the margin
     assert max(lateral[2e-5]) < 2e-3, lateral

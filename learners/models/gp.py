@@ -38,9 +38,8 @@ kernels (held at zero after scaling). Why: with the std alone, a channel the sim
 constant (the GAC holds Fz to 2 µN over 1,200 noise-free probes) gets a scale of micro-newtons,
 any real sensor's reading then lies thousands of scales from every training point, the kernel
 vanishes and every prediction falls back to the prior (held-out sign accuracy 0.53 on the
-real-sensor row). ``input_floor=None`` is the old scaling, which models saved before it use;
-it is still the default because every GP number in results/ was computed with it, and the
-switch comes with their regeneration (``pih sensor-study`` measures both).
+real-sensor row). The floor is the default; ``input_floor=None`` is the old scaling, which
+models saved before it load with (``pih sensor-study`` measures both).
 
 The file format (pickle-free ``.npz``, its validation and the config-hash check) lives in
 :mod:`learners.models.model_io`; ``MisalignmentModel.save`` / ``load`` / ``read_metadata``
@@ -255,8 +254,8 @@ class MisalignmentModel(BaseEstimator):
     input_floor : (float, float) or None
         Smallest scale [N, N·m] of the force and moment inputs; components that vary less over
         the training set are left out of the kernels (module docstring; ``DEFAULT_INPUT_FLOOR``
-        is the FT 300's step). None (still the default, until every result in results/ is
-        regenerated with the floor): scale by the training std alone and use all six.
+        is the FT 300's step, and the default). None: the old scaling, by the training std
+        alone, all six components read (how models saved before the floor load).
 
     Attributes set by ``fit``: ``x_mean_``, ``x_scale_``, ``active_inputs_`` (the wrench
     components the kernels read), ``W_train_``, ``D_train_``,
@@ -280,7 +279,7 @@ class MisalignmentModel(BaseEstimator):
         n_jobs: int = 1,
         blas_threads: int | None = 1,
         random_state: int = 0,
-        input_floor: tuple[float, float] | None = None,
+        input_floor: tuple[float, float] | None = DEFAULT_INPUT_FLOOR,
     ) -> None:
         self.ard = ard
         self.n_restarts_optimizer = n_restarts_optimizer

@@ -31,7 +31,7 @@ _SPEED_PARAMS = ("n_jobs", "blas_threads", "random_state")
 def recipe_digest(**model_params: Any) -> str:
     """Eight hex digits naming what `train_model` fits with these parameters (the defaults when
     none are given): a stage store keyed by data alone would otherwise hand back a model
-    trained by an older recipe (switching on issue 21's input floor changes every GP's
+    trained by an older recipe (issue 21's input floor, now the default, changed every GP's
     predictions)."""
     params = {k: v for k, v in MisalignmentModel(**model_params).get_params().items()
               if k not in _SPEED_PARAMS}

@@ -1,21 +1,20 @@
-# A real F/T sensor and a real robot (issue 11, variant 5).
-# ASSUMED sensor figures: a search of the stored reference pages did not turn up a public
-# datasheet table (ATI Mini45 / Gamma / Axia80 resolution and noise), so these are assumed
-# values of the order of a Mini45-class wrist sensor, NOT datasheet figures; replace them with
-# the figures of the sensor at hand (the paper's robot carried a Mitsubishi 1F-FS001-W200).
-# The repeatability is the paper's (MELFA RV-5AS-D: ±0.03 mm).
-# Issue 21: presets from public figures now exist: ft300.yaml (Robotiq FT 300-S, the most common
-# cobot sensor of the list), mini45.yaml (ATI Mini45) and hex-e.yaml (OnRobot HEX-E). The values
-# here stay as they are because results/ (VARIANTS.md, variants.json) were computed with them.
-# Its 1/16 N step is the Mini45 SI-145-5's quoted resolution read as a converter step, which it
-# is not; mini45.yaml models that sensor from its public figures. Use --config ft300 for the
-# FT 300.
+# A real F/T sensor and a real robot (issue 11, variant 5), from public figures (issue 21): the
+# Robotiq FT 300-S, the most common cobot wrist sensor of ../shared/sensors.md, so this preset
+# is ft300.yaml's sensor section (its header lists the sources; short names below). mini45.yaml
+# and hex-e.yaml model the other sensors of the list. Before issue 21 this preset held assumed
+# Mini45-class figures (0.03 N noise, a 1/16 N step, drift); results/ were regenerated with these.
+# [manual p34]: Robotiq FT 300-S Instruction Manual, sec. 4.4.2 "Data Stream", p. 34 (mirror:
+#   manualshive.com/en/manual/robotiq/ft-300-s/1471343?page=34).
+# [spec, secondary]: the manual's "signal noise" specification, as quoted in public driver code.
+# What no source gives is marked NOT PUBLISHED and switched off, not invented.
 sensor:
-  force_noise_std_n: 0.03  # [N] Gaussian noise per force component (ASSUMED)
-  torque_noise_std_nm: 0.0005  # [N·m] Gaussian noise per torque component (ASSUMED)
-  force_drift_n_per_sqrt_s: 0.005  # [N/√s] bias random walk after the tare (ASSUMED)
-  torque_drift_nm_per_sqrt_s: 0.0001  # [N·m/√s] bias random walk after the tare (ASSUMED)
-  force_resolution_n: 0.0625  # [N] quantisation step of each force, 1/16 N (ASSUMED)
-  torque_resolution_nm: 0.001  # [N·m] quantisation step of each torque (ASSUMED)
+  force_noise_std_n: 0.1  # [N] per-sample noise std of Fx, Fy, Fz (units sold from 10/2017; earlier: 1.2 N Fx Fy, 0.5 N Fz) [spec, secondary]
+  torque_noise_std_nm: 0.005  # [N·m] per-sample noise std of Mx, My [spec, secondary]; Mz NOT PUBLISHED, taken equal
+  force_resolution_n: 0.01  # [N] transport step: forces sent as integers of 0.01 N [manual p34]
+  torque_resolution_nm: 0.001  # [N·m] transport step: moments sent as integers of 0.001 N·m [manual p34]
+  sample_rate_hz: 100.0  # [Hz] data stream rate; the 280 Hz loop reads the last sample, held [manual p34]
+  force_drift_n_per_sqrt_s: 0.0  # [N/√s] NOT PUBLISHED for the FT 300: no drift modelled (see mini45.yaml for the only public drift figure)
+  torque_drift_nm_per_sqrt_s: 0.0  # [N·m/√s] NOT PUBLISHED: no drift modelled
+  lowpass_cutoff_hz: 0.0  # [Hz] the sensor's internal filtering is NOT PUBLISHED: none modelled
 wrist:
-  pose_repeatability_m: 0.00003  # [m] ± (3σ) error of every lateral move (paper: ±0.03 mm)
+  pose_repeatability_m: 0.00003  # [m] ± (3σ) the paper's robot (MELFA RV-5AS-D: ±0.03 mm); not a sensor figure
