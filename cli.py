@@ -304,6 +304,12 @@ def train(
     test_fraction: Annotated[float, typer.Option(
         help="Share of contact probes held out for the reported metrics.")] = 0.25,
     seed: Annotated[int, typer.Option(help="Seed of the split and the optimiser.")] = 0,
+    input_floor: Annotated[bool, typer.Option(
+        help="Scale each wrench input by its training std but never below the FT 300's step "
+             "(0.01 N, 0.001 N·m), leaving out components that vary less (the default, issue "
+             "21); --no-input-floor: the training std alone, all six components, as models "
+             "before it (they read a real sensor at chance: results/SENSOR_ROBUSTNESS.md).")]
+    = True,
 ) -> None:
     """Fit per-axis GP regressors (offset) and classifiers (sign) on the contact wrench.
 
@@ -318,7 +324,8 @@ def train(
         raise typer.BadParameter(str(exc)) from exc
     typer.echo(f"training on {data} ({len(dataset)} probes, {int(dataset.contact_mask.sum())} "
                "in contact) ...")
-    model, metrics = train_model(dataset, test_fraction=test_fraction, seed=seed)
+    scaling = {} if input_floor else {"input_floor": None}
+    model, metrics = train_model(dataset, test_fraction=test_fraction, seed=seed, **scaling)
     path = save_trained(model, metrics, dataset, out)
     for axis in ("x", "y"):
         typer.echo(f"{axis}: RMSE {metrics[f'rmse_{axis}'] * 1e3:.3f} mm, sign accuracy "

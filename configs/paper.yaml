@@ -34,7 +34,7 @@ contact:
   solref_dampratio: 1.0  # [1] contact damping ratio; > 0
   solimp: [0.95, 0.99, 0.0005]  # [1, 1, m] solver impedance dmin, dmax, width
   impratio: 1.0  # [1] frictional-to-normal impedance ratio (elliptic cones); >= 1
-  margin_m: 2.0e-05  # [m] contact detection margin (0 let a face landing across a wedge seam keep bogus lateral force: tests/test_physics.py); >= 0
+  margin_m: 5.0e-06  # [m] contact detection margin per geom; a pair touches at twice it, so parts rest 2×margin apart (0 let a face landing across a wedge seam keep bogus lateral force: tests/test_physics.py); >= 0
   ccd_tolerance: 1.0e-10  # [m] convex collider tolerance (1e-6 gave bogus deep contacts); > 0
   ccd_iterations: 200  # [count] convex collider iteration cap; >= 1
   model: reference  # [choice] contact geometry: 'reference' (the wedge meshes themselves) or 'fast' (capsule spokes and bore boxes, measured equivalent on a flat rim: results/CONTACT_EQUIVALENCE.md); one of ('reference', 'fast')

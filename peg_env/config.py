@@ -139,8 +139,9 @@ class ContactConfig:
         (0.95, 0.99, 0.0005), "1, 1, m", "solver impedance dmin, dmax, width")
     impratio: float = key(1.0, "1", "frictional-to-normal impedance ratio (elliptic cones)",
                           ge=1)
-    margin_m: float = key(2e-5, "m", "contact detection margin (0 let a face landing across a "
-                          "wedge seam keep bogus lateral force: tests/test_physics.py)", ge=0)
+    margin_m: float = key(5e-6, "m", "contact detection margin per geom; a pair touches at "
+                          "twice it, so parts rest 2×margin apart (0 let a face landing across "
+                          "a wedge seam keep bogus lateral force: tests/test_physics.py)", ge=0)
     ccd_tolerance: float = key(1e-10, "m", "convex collider tolerance "
                                "(1e-6 gave bogus deep contacts)", gt=0)
     ccd_iterations: int = key(200, "count", "convex collider iteration cap", ge=1)

@@ -62,7 +62,7 @@ def _record(**overrides: object) -> tuple[np.ndarray, np.ndarray]:
 @pytest.mark.parametrize("case", ["dmp", "hover_grasp"])
 def test_cartesian_default_is_bit_identical_to_before_the_arm(case: str) -> None:
     """Recorded at b33a4a4 (before issue 22) with this same `_record`, when the contact margin
-    was 0 (issue 21 made 20 µm the default; the margin is held at its old value so the test
+    was 0 (issue 21 made 5 µm the default; the margin is held at its old value so the test
     still checks that the arm left the Cartesian physics alone); regenerate only for a
     deliberate change of the Cartesian physics."""
     overrides = {} if case == "dmp" else {"mode": "hover", "grasp_offset_m": (0.002, 0.0)}

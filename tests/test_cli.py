@@ -116,13 +116,21 @@ def test_evaluate_refuses_a_model_for_another_geometry(tmp_path: Path) -> None:
 
 def test_evaluate_refuses_a_model_trained_under_another_sensor(tmp_path: Path) -> None:
     """config_hash leaves the sensor out, so a noise-free model would run on a noisy sensor
-    unchecked: evaluate compares the stored training sensor with this one (issue 21)."""
-    data, model = tmp_path / "p.npz", tmp_path / "m.npz"
+    unchecked: evaluate compares the stored training sensor with this one (issue 21). A GP
+    fitted with the input floor (the default) is only warned about, naming what it reads; one
+    fitted with the old scaling is refused."""
+    data, model, old = tmp_path / "p.npz", tmp_path / "m.npz", tmp_path / "old.npz"
     assert runner.invoke(app, ["collect", "--out", str(data), "--n", "30",
                                "--workers", "1"]).exit_code == 0
     assert runner.invoke(app, ["train", "--data", str(data), "--out", str(model)]).exit_code == 0
-    noisy = ["evaluate", "--policy", "gp-sign", "--episodes", "1", "--model", str(model),
-             "--results", str(tmp_path), "--set", "force_noise_std_n=0.1"]
+    assert runner.invoke(app, ["train", "--data", str(data), "--out", str(old),
+                               "--no-input-floor"]).exit_code == 0
+    evaluate = ["evaluate", "--policy", "gp-sign", "--episodes", "1", "--results",
+                str(tmp_path), "--set", "force_noise_std_n=0.1", "--model"]
+    with pytest.warns(UserWarning, match=r"sensor\.force_noise_std_n.*it reads only Mx, My"):
+        got = runner.invoke(app, [*evaluate, str(model)])
+    assert got.exit_code == 0, got.output
+    noisy = [*evaluate, str(old)]
     got = runner.invoke(app, noisy)
     assert got.exit_code == 2, got.output
     text = _message(got.output)
@@ -141,12 +149,13 @@ def test_training_sensor_check_on_an_rl_policy_stored_before_the_new_keys() -> N
     from peg_env.config import build_config
 
     policy = Path(__file__).parent / "data" / "legacy_policy.npz"
-    assert "sample_rate_hz" not in _load_model(policy, build_config()).config["sensor"]
+    then = {"contact__margin_m": 0.0}  # its contact physics (issue 21 made 5 µm the default)
+    assert "sample_rate_hz" not in _load_model(policy, build_config(**then)).config["sensor"]
     with pytest.raises(EvaluationError, match=r"sensor\.force_noise_std_n: 0\.0 in training, "
                                               r"0\.1 here"):
-        _load_model(policy, build_config(force_noise_std_n=0.1))
+        _load_model(policy, build_config(force_noise_std_n=0.1, **then))
     with pytest.warns(UserWarning, match=r"sensor\.sample_rate_hz: 0\.0 in training, 100\.0"):
-        _load_model(policy, build_config("ft300").replace(pose_repeatability_m=0.0),
+        _load_model(policy, build_config("ft300", **then).replace(pose_repeatability_m=0.0),
                     force=True)
 
 

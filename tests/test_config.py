@@ -24,7 +24,7 @@ from peg_env.config import (
 )
 
 PAPER_YAML = Path(__file__).resolve().parents[1] / "configs" / "paper.yaml"
-DEFAULT_CONFIG_HASH = "a8f78e368db326a0"  # the defaults as of the metadata refactor; see below
+DEFAULT_CONFIG_HASH = "c34eda0f3e371f6e"  # issue 21: the 5 µm contact margin; see below
 SI_UNITS = {"m", "N", "N·m", "s", "kg", "Hz", "N/m", "N·m/rad", "kg·m²", "m/s", "m/(N·s)",
             "1", "1, 1, m", "count", "bool", "path", "choice", "rad", "N/√s", "N·m/√s"}
 ALL_FIELDS = [(section, f) for section, cls in _SECTION_TYPES.items() for f in fields(cls)]

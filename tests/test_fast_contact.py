@@ -53,12 +53,13 @@ def sweeps(reference: PegInHoleEnv, fast: PegInHoleEnv) -> dict:
 
 def test_reference_scene_is_unchanged(monkeypatch: pytest.MonkeyPatch) -> None:
     """The physics scene, character for character: the MJCF without its drawn-only parts
-    (issue 21's sensor, flange, sky and ghosted plate sector) hashes as before them."""
+    (issue 21's sensor, flange, sky and ghosted plate sector) at the margin of then hashes as
+    before them."""
     from peg_env import scene
 
     monkeypatch.setattr(scene, "drawn_parts", lambda config: dict.fromkeys(
         ("visual", "asset", "tool", "cutaway"), ""))
-    text = build_mjcf(build_config())
+    text = build_mjcf(build_config(contact__margin_m=0.0))  # issue 21 made 5 µm the default
     assert build_config().contact.model == "reference"
     assert hashlib.sha256(text.encode()).hexdigest() == REFERENCE_MJCF_SHA256
 

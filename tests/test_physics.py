@@ -142,16 +142,35 @@ def test_a_contact_margin_removes_the_landing_artefact() -> None:
     horizontal normal (tangential to the rim, 3-8 µm deep), kicks the peg sideways and friction
     freezes 0.08-0.09 N of lateral force, and shifts the moments by up to 3.6 mN·m (1.8 % of
     1,193 nominal probes keep more than 0.03 N). A flat face on a flat plate has no such force.
-    With a 20 µm margin the contact forms before the parts overlap, so the normal is the
-    plate's and the lateral force that of a clean landing (< 2 mN), so 20 µm is the default."""
+    With a 5 µm margin per geom the contact forms before the parts overlap, so the normal is
+    the plate's and the lateral force that of a clean landing (< 2 mN): the default. (2.5 µm
+    left 3 of 83 random nominal probes above 30 mN; 5 and 10 µm none, max 1.1 and 6.8 mN.)"""
     from peg_env.config import build_config
 
     lateral = {}
-    for margin in (0.0, 2e-5):
+    for margin in (0.0, 5e-6):
         env = PegInHoleEnv(build_config({}, approach__mode="hover", contact__margin_m=margin))
         results = [run_probe(env, offset) for offset in LANDING_ARTEFACT_OFFSETS]
         env.close()
         assert all(r.converged and not r.inserted for r in results)
         lateral[margin] = [float(np.hypot(*r.wrench[:2])) for r in results]
     assert max(lateral[0.0]) > 0.05, lateral  # the artefact, measured without the margin
-    assert max(lateral[2e-5]) < 2e-3, lateral
+    assert max(lateral[5e-6]) < 2e-3, lateral
+
+
+def test_a_contact_margin_holds_the_parts_twice_it_apart() -> None:
+    """MuJoCo adds the two geoms' margins, so a pair is in contact, and pushed apart, from a
+    distance of 2×margin: the converged peg rests 2×margin higher than without a margin (the
+    same GAC force on the same contact stiffness, so the same penetration). This is the price
+    of the landing artefact's fix: the wall and plate are 2×5 µm thicker to the peg."""
+    from peg_env.config import build_config
+
+    heights = {}
+    for margin in (0.0, 5e-6, 1e-5):
+        env = PegInHoleEnv(build_config({}, approach__mode="hover", contact__margin_m=margin))
+        result = run_probe(env, (0.004, 0.0))
+        assert result.converged and not result.inserted
+        heights[margin] = env.prober.physics.peg_tip_z()
+        env.close()
+    for margin in (5e-6, 1e-5):
+        assert heights[margin] - heights[0.0] == pytest.approx(2 * margin, abs=5e-7), heights

@@ -168,8 +168,8 @@ def test_sample_rate_above_the_control_rate_is_refused() -> None:
         build_config(sample_rate_hz=1000.0)
 
 
-# Observations of PegInHoleEnv("real-sensor", mode="hover") as it was: reset(seed=7), then steps (0, 0)
-# and (0.002, -0.001), recorded at git 1b1703a (before the sample rate and the per-axis noise
+# Observations of PegInHoleEnv("real-sensor", mode="hover") as it was: reset(seed=7), then
+# steps (0, 0) and (0.002, -0.001), recorded at git 1b1703a (before the sample rate and the per-axis noise
 # existed) with obs.tolist(): noise, drift and quantisation all on, so the new sensor keys at
 # their defaults must leave every draw and every rounding as it was.
 REAL_SENSOR_BEFORE_ISSUE_21 = [
@@ -181,7 +181,7 @@ REAL_SENSOR_BEFORE_ISSUE_21 = [
 
 
 # The real-sensor preset's figures at 1b1703a (assumed Mini45-class values; issue 21 made the
-# preset the FT 300's public figures) and the contact margin then (issue 21: 20 µm).
+# preset the FT 300's public figures) and the contact margin then (issue 21: 5 µm).
 REAL_SENSOR_AT_1B1703A = dict(
     force_noise_std_n=0.03, torque_noise_std_nm=0.0005, force_drift_n_per_sqrt_s=0.005,
     torque_drift_nm_per_sqrt_s=0.0001, force_resolution_n=0.0625, torque_resolution_nm=0.001,

@@ -76,7 +76,7 @@ HEAD_OFFSET = [0.002501909332093339, 0.007944276019391511]
 @pytest.mark.parametrize("case", sorted(HEAD_OBS))
 def test_every_variant_off_is_bit_identical_to_head(case: str) -> None:
     overrides, expected = HEAD_OBS[case]
-    env = PegInHoleEnv(**overrides, contact__margin_m=0.0)  # the margin then (issue 21: 20 µm)
+    env = PegInHoleEnv(**overrides, contact__margin_m=0.0)  # the margin then (issue 21: 5 µm)
     obs, info = env.reset(seed=7)
     assert info["offset"].tolist() == HEAD_OFFSET
     got = [obs]
@@ -227,7 +227,7 @@ def test_tight_clearance_capture_radius_and_penetration() -> None:
 def test_tightest_clearance_capture_radius_within_20_percent() -> None:
     """Without a contact margin this measured 62 µm (1.245 × 50 µm): where the face overhangs
     the rim, a wedge it overlapped in a sliver got a lateral normal and pushed the peg 10-13 µm
-    toward the bore. The 20 µm default margin (the landing artefact's fix) gives 49 µm."""
+    toward the bore. The 5 µm default margin (the landing artefact's fix) gives 51 µm."""
     env = _env(config="tight-0.05")
     c = env.config.geometry.radial_clearance_m
     assert resting_penetration_m(env, (0.004, 0.0))["penetration_m"] < 0.1 * c

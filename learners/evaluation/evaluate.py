@@ -364,18 +364,32 @@ def _load_model(path: str | Path | None, config: PegInHoleConfig | None = None,
             path, expected_config_hash=config.config_hash() if config else None, force=force)
     except ModelFileError as exc:
         raise EvaluationError(str(exc)) from exc
-    check_training_sensor(path, getattr(model, "metadata_", {}).get("config"), config, force)
+    check_training_sensor(path, getattr(model, "metadata_", {}).get("config"), config, force,
+                          reads=_floored_inputs(model))
     return model
 
 
+def _floored_inputs(model: Any) -> tuple[str, ...] | None:
+    """The wrench components a GP fitted with an input floor reads (None: the old scaling)."""
+    if getattr(model, "input_floor", None) is None or not hasattr(model, "active_inputs_"):
+        return None
+    from peg_env.env import WRENCH_LABELS
+
+    return tuple(name for name, on in zip(WRENCH_LABELS, model.active_inputs_, strict=True) if on)
+
+
 def check_training_sensor(path: str | Path, trained: Mapping[str, Any] | None,
-                          config: PegInHoleConfig | None, force: bool) -> None:
+                          config: PegInHoleConfig | None, force: bool,
+                          reads: tuple[str, ...] | None = None) -> None:
     """Refuse (with `force`: warn about) a model trained under another sensor than `config`'s.
 
     `config_hash` leaves the sensor out on purpose (the contact physics do not depend on it),
     but a model fitted to one sensor's readings can read another's at chance (a noise-free
-    model on a real sensor: results/VARIANTS.md). The message names each `sensor.` key that
-    differs. A model that did not store its training configuration is not checked."""
+    GP with the old input scaling on a real sensor: results/SENSOR_ROBUSTNESS.md). The message
+    names each `sensor.` key that differs. A GP fitted with the input floor (`reads`: the
+    components it reads) is only warned about: it ignores what no sensor resolves, and is
+    measured robust under every sensor preset. A model that did not store its training
+    configuration is not checked."""
     if config is None or not isinstance(trained, Mapping) or "sensor" not in trained:
         return
     from learners.models.rl_policy import config_differences
@@ -384,6 +398,12 @@ def check_training_sensor(path: str | Path, trained: Mapping[str, Any] | None,
     differs = config_differences({"sensor": {**defaults, **trained["sensor"]}},
                                  {"sensor": config.to_dict()["sensor"]}, skip=())
     if not differs:
+        return
+    if reads is not None:
+        warnings.warn(f"{path}: model was trained under another sensor ({'; '.join(differs)}); "
+                      f"it reads only {', '.join(reads)}, scaled no finer than a sensor "
+                      "resolves (the input floor), which results/SENSOR_ROBUSTNESS.md measures "
+                      "robust under every sensor preset", UserWarning, stacklevel=3)
         return
     message = (f"{path}: model was trained under another sensor ({'; '.join(differs)}); "
                "config_hash leaves the sensor out, but a model fitted to one sensor's readings "

@@ -157,8 +157,8 @@ def sensor_section(aggregate: dict[str, Any]) -> list[str]:
              f"and gp-regression trained on {s['probes']} noise-free nominal probes, with the "
              "inputs scaled by their training std alone (**std**, the scaling before issue 21) or "
              "by the std with a floor of 0.01 N and 0.001 N·m, leaving out components that vary "
-             "less (**floor**, the default of every other GP here), evaluated under each sensor preset "
-             "(known-location, hover start, fast contact model):", "",
+             "less (**floor**, the default of every other GP here), evaluated under each sensor "
+             "preset (known-location, hover start, fast contact model):", "",
              *sensor_table(rows, lambda r: r["condition"], first="preset")]
     for policy in ("gp-sign (floor)", "gp-regression (floor)"):
         low = below_target(rows, policy)
