@@ -169,9 +169,9 @@ def test_sample_rate_above_the_control_rate_is_refused() -> None:
 
 
 # Observations of PegInHoleEnv("real-sensor", mode="hover") as it was: reset(seed=7), then
-# steps (0, 0) and (0.002, -0.001), recorded at git 1b1703a (before the sample rate and the per-axis noise
-# existed) with obs.tolist(): noise, drift and quantisation all on, so the new sensor keys at
-# their defaults must leave every draw and every rounding as it was.
+# steps (0, 0) and (0.002, -0.001), recorded at git 1b1703a (before the sample rate and the
+# per-axis noise existed) with obs.tolist(): noise, drift and quantisation all on, so the new
+# sensor keys at their defaults must leave every draw and every rounding as it was.
 REAL_SENSOR_BEFORE_ISSUE_21 = [
     [0.0, 0.0, 0.0, 0.0, 0.0, 0.0010000000474974513],
     [-0.0014880952658131719, -0.0074404762126505375, 4.971726417541504, 0.012380952015519142,
