@@ -206,7 +206,9 @@ class PegPhysics:
         return int(np.count_nonzero((geom1 == self._peg_geom) | (geom2 == self._peg_geom)))
 
     def max_penetration_m(self) -> float:
-        """Deepest interpenetration among the peg's active contacts (m, >= 0)."""
+        """Deepest interpenetration among the peg's active contacts (m, >= 0), measured from
+        where the contact starts pushing: a pair with detection margins touches at the sum of
+        them (MuJoCo's `includemargin`), so that is the surface the soft contact sinks into."""
         d = self.data
         if d.ncon == 0:
             return 0.0
@@ -214,4 +216,5 @@ class PegPhysics:
             d.contact.geom2[:d.ncon] == self._peg_geom)
         if not mask.any():
             return 0.0
-        return float(max(0.0, -d.contact.dist[:d.ncon][mask].min()))
+        depth = d.contact.includemargin[:d.ncon][mask] - d.contact.dist[:d.ncon][mask]
+        return float(max(0.0, depth.max()))
