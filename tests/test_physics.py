@@ -165,12 +165,15 @@ def test_a_contact_margin_holds_the_parts_twice_it_apart() -> None:
     of the landing artefact's fix: the wall and plate are 2×5 µm thicker to the peg."""
     from peg_env.config import build_config
 
-    heights = {}
+    heights, depths = {}, {}
     for margin in (0.0, 5e-6, 1e-5):
         env = PegInHoleEnv(build_config({}, approach__mode="hover", contact__margin_m=margin))
         result = run_probe(env, (0.004, 0.0))
         assert result.converged and not result.inserted
         heights[margin] = env.prober.physics.peg_tip_z()
+        depths[margin] = env.physics.max_penetration_m()  # measured from the 2×margin shell
         env.close()
     for margin in (5e-6, 1e-5):
         assert heights[margin] - heights[0.0] == pytest.approx(2 * margin, abs=5e-7), heights
+        assert depths[margin] == pytest.approx(depths[0.0], rel=0.05), depths
+    assert depths[0.0] > 1e-8, depths  # the soft contact does sink in (about 34 nm)
