@@ -153,7 +153,7 @@ def test_killed_sweep_command_restarted_recomputes_nothing_finished(
     assert not (out / "aggregate.json").exists()
     address = ray.get_runtime_context().gcs_address
     done = subprocess.run([*command, "--address", address], cwd=ROOT, capture_output=True,
-                          text=True, timeout=120)
+                          text=True, timeout=600)  # a wait limit: 120 s ran out on loaded cores
     assert done.returncode == 0, done.stderr[-2000:]
     n_finished = len({path.parent for path in finished})
     assert f"{n_finished} finished before, {4 - n_finished} to run" in done.stdout
