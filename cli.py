@@ -335,7 +335,7 @@ def fit_filter_command(
     config: ConfigOption = None,
     set_: SetOption = None,
 ) -> None:
-    """Fit the contact-filter policy's measurement model (learners/policies/contact_filter.py).
+    """Fit the contact-filter policy's measurement model (learners/policies/contact_filter/).
 
     Collects PROBES probes under the randomized preset's variation at the geometry of the
     given config (radii, clearance, chamfer), with privileged labels, and fits the model's

@@ -1,4 +1,4 @@
-"""The contact filter (learners/policies/contact_filter.py, issue 20): its contact model against the
+"""The contact filter (learners/policies/contact_filter/, issue 20): its contact model against the
 geometry, determinism under a seed, and an end-to-end case a one-wrench reader fails.
 
 What would make these fail, and the measured margins (this machine, MuJoCo 3.x):

@@ -1,0 +1,480 @@
+"""The contact filter's belief: particles over the episode's unknowns (the package
+docstring's table), weighted by the probes' readings with tempering and resample-move
+steps, and the choice of the next probe."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from learners.policies.contact_filter.geometry import Geometry, contact_model, tip_shift
+from learners.policies.contact_filter.measurement import (
+    ContactFilterModel,
+    Reading,
+    direction_log_density,
+    robust_log_density,
+    support_noise_m,
+)
+from peg_env.config import PegInHoleConfig, build_config
+
+STATE_DIM = 10
+# The random-walk step of the filter's local moves, per unknown (m, rad, rad, m, -, -).
+_LOCAL_STEP = np.array([3e-4, 3e-4, 3e-3, 3e-3, 3e-3, 3e-3, 3e-4, 3e-4, 0.0, 0.0])
+# A candidate probe is dropped when its move would take the commanded wrist past the divergence
+# limit for more than this share of the particles, or of the prior's offsets (a defence against
+# a confident but wrong posterior: the first probes on a tilted part are ambiguous).
+RISK_POSTERIOR, RISK_PRIOR = 0.02, 0.25
+# The divergence guard's plausible set: of a fixed uniform draw of offsets (each with the
+# nuisances of a particle), those whose history log-likelihood is within PLAUSIBLE_NATS of the
+# best hypothesis found; and the share of it a candidate may take past the limit.
+PLAUSIBLE_DRAWS, PLAUSIBLE_NATS, RISK_PLAUSIBLE = 4000, 8.0, 0.1
+RING_STEPS_M = (0.003, 0.006)  # the lengths of the candidate steps around the tip (m)
+# Half and ring steps only while the posterior of the hole's place is wider than this (m rms;
+# Why: with a narrow one the move to the hole inserts, and a step that promises a split of the
+# nuisances only spends probes); never within REPEAT_GAP_M of an earlier probe.
+WIDE_POSTERIOR_M, REPEAT_GAP_M = 0.002, 0.0005
+ESS_FRACTION = 0.3  # tempering steps and resampling keep this share of effective particles
+
+
+def _ess(logw: NDArray[np.float64]) -> float:
+    """Effective sample size of log-weights."""
+    w = np.exp(logw - logw.max())
+    return float(w.sum() ** 2 / (w * w).sum())
+
+
+def _systematic(logw: NDArray[np.float64], rng: np.random.Generator) -> NDArray[np.int64]:
+    """Systematic resampling indices (less resampling noise than multinomial draws)."""
+    w = np.exp(logw - logw.max())
+    edges = np.cumsum(w / w.sum())
+    edges[-1] = 1.0
+    n = len(w)
+    return np.searchsorted(edges, (rng.random() + np.arange(n)) / n)
+
+
+@dataclass(frozen=True)
+class Prior:
+    """Flat prior bounds of the unknowns: |o| per axis (m, the env's error range), |hole
+    tilt|, |grasp tilt| (rad), |grasp offset| (m). The defaults (`for_config`) widen the
+    randomized preset's draws by `margin` so that a part slightly outside them (the
+    extrapolation rows) is not excluded."""
+
+    offset_m: float
+    hole_tilt_rad: float
+    grasp_tilt_rad: float
+    grasp_offset_m: float
+
+    @classmethod
+    def for_config(cls, config: PegInHoleConfig, margin: float = 1.5) -> Prior:
+        v = build_config("randomized").variation
+        return cls(config.episode.offset_range_m, margin * v.hole_tilt_max_rad,
+                   margin * v.grasp_tilt_max_rad, margin * v.grasp_offset_max_m)
+
+    def sample(self, n: int, rng: np.random.Generator, present: float = 0.5
+               ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """`n` particles and which of their components are free (P, 8). Each nuisance (hole
+        tilt, grasp tilt, grasp offset) is exactly zero with probability 1 - `present`, else
+        uniform over its disc. Why the spike: a calibrated cell (the nominal rows) has its
+        nuisances exactly zero, a set a continuous prior gives no particles (a flat face on a
+        flat plate would be a relative slope below the fitted flat slope, 1e-4 of the disc).
+        Sizes are uniform (the env's draws): a density 1/|v| over each disc (`log_density`)."""
+        out = np.zeros((n, STATE_DIM))
+        free = np.ones((n, STATE_DIM), dtype=bool)
+        out[:, 0:2] = rng.uniform(-self.offset_m, self.offset_m, (n, 2))
+        for k, bound in ((2, self.hole_tilt_rad), (4, self.grasp_tilt_rad),
+                         (6, self.grasp_offset_m)):
+            radius = bound * rng.random(n)  # size uniform, as the env draws it
+            angle = rng.uniform(0, 2 * np.pi, n)
+            on = rng.random(n) < present
+            out[:, k] = np.where(on, radius * np.cos(angle), 0.0)
+            out[:, k + 1] = np.where(on, radius * np.sin(angle), 0.0)
+            free[:, k:k + 2] = on[:, None]
+        out[:, 8] = rng.random(n) < present  # the wrist turns under the moment
+        out[:, 9] = rng.random(n) < present  # re-grasped since the pose was taught
+        free[:, 8:10] = False
+        return out, free
+
+    def log_density(self, x: NDArray[np.float64], free: NDArray[np.bool_]
+                    ) -> NDArray[np.float64]:
+        """Log prior density (up to a constant) of the free nuisance vectors: -log|v| each
+        (a size uniform over [0, bound] in a uniform direction), -inf outside the bounds."""
+        out = np.where(self.inside(x), 0.0, -np.inf)
+        for k in (2, 4, 6):
+            size = np.hypot(x[:, k], x[:, k + 1])
+            out -= np.where(free[:, k], np.log(np.maximum(size, 1e-12)), 0.0)
+        return out
+
+    def inside(self, x: NDArray[np.float64]) -> NDArray[np.bool_]:
+        return ((np.abs(x[:, 0]) <= self.offset_m) & (np.abs(x[:, 1]) <= self.offset_m)
+                & (np.hypot(x[:, 2], x[:, 3]) <= self.hole_tilt_rad)
+                & (np.hypot(x[:, 4], x[:, 5]) <= self.grasp_tilt_rad)
+                & (np.hypot(x[:, 6], x[:, 7]) <= self.grasp_offset_m))
+
+
+class ContactFilter:
+    """Particles over the unknowns (module docstring), weighted by the probes' readings.
+
+    `use_pose=False` drops the height term (the wrench alone). `spread` widens the fitted
+    spreads of the readings (Why: the fit's robust spreads leave out the model's systematic
+    errors, and a filter that trusts a 4 µm height too much settles on a wrong hypothesis).
+    Why a resample-move step: the unknowns are fixed over the episode, so plain resampling
+    would only copy particles; each resampled particle takes Metropolis moves scored on the
+    whole history."""
+
+    def __init__(self, model: ContactFilterModel, config: PegInHoleConfig, prior: Prior,
+                 n_particles: int, rng: np.random.Generator, use_pose: bool = True,
+                 moves: int = 4, pool: int = 8, spread: float = 1.0, guard: bool = False,
+                 half_steps: bool = False, recheck: bool = False) -> None:
+        self.model, self.config, self.prior = model, config, prior
+        self.guard, self.half_steps = guard, half_steps
+        geometry = self.geometry = Geometry.from_config(config)
+        self.levers = model.levers(geometry)
+        self.rng, self.use_pose, self.moves, self.pool = rng, use_pose, moves, pool
+        self.restarts, self.max_restarts = 0, 2 + int(recheck)
+        self.recheck, self._restarting = recheck, False
+        self.spread = spread
+        self._prior_offsets = prior.sample(2000, np.random.default_rng(0))[0][:, 0:2]
+        # the guard's offsets: a fixed uniform draw over the prior's square
+        self._plausible_o = prior.sample(PLAUSIBLE_DRAWS, np.random.default_rng(1))[0][:, 0:2]
+        self.particles, self.free = prior.sample(n_particles, rng)
+        self.loglik = np.zeros(n_particles)  # each particle's log-likelihood of the history
+        self.logw = np.zeros(n_particles)  # importance weights since the last resample
+        self.readings: list[Reading] = []
+
+    def tip_over_hole(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """u0: each particle's tip minus hole, x y (m), at the reset's commanded pose."""
+        shift = tip_shift(x[:, 6:8], x[:, 4:6], self.geometry.peg_length_m)
+        return x[:, 0:2] + x[:, 9:10] * shift
+
+    def _reading_loglik(self, x: NDArray[np.float64], r: Reading) -> NDArray[np.float64]:
+        m, geo = self.model, self.geometry
+        u = self.tip_over_hole(x) + r.moved
+        p = contact_model(u, x[:, 2:4], x[:, 4:6], geo, self.levers, x[:, 8])
+        d = np.hypot(u[:, 0], u[:, 1])
+        # A probe that did not insert: the tip was not within the capture radius, unless it
+        # jammed (the outlier fraction); one that inserted ends the episode, never read here.
+        out = np.where(d < geo.capture_radius_m, np.log(m.outlier_fraction_), 0.0)
+        if not np.all(np.isfinite(r.support)):
+            return out
+        contact = ~p.fits
+        span = 2 * geo.peg_radius_m
+        length = geo.peg_length_m
+        if self.use_pose:
+            predicted = (p.height + length * np.cos(np.hypot(x[:, 4], x[:, 5]))
+                         + m.height_offset_m_)
+            err = np.abs(r.flange_z - np.where(contact, predicted, 0.0))
+            out += np.where(contact, robust_log_density(err, self.spread * m.height_std_m_,
+                                                         m.outlier_fraction_, 1, 1e-3),
+                            np.log(m.outlier_fraction_ / 1e-3))
+        support = tip_shift(x[:, 6:8], x[:, 4:6], length) + p.support(m.flat_slope_)
+        err = np.hypot(*(r.support - support).T)
+        beta = np.exp(-p.slope / max(m.flat_slope_, 1e-12))
+        sigma = self.spread * (beta * m.flat_support_std_m_ + (1 - beta) * m.support_std_m_)
+        out += np.where(contact, robust_log_density(err, sigma, m.outlier_fraction_, 2, span),
+                        np.log(m.outlier_fraction_ / span ** 2))
+        if m.direction_kappa_ > 0:
+            out += np.where(contact, direction_log_density(
+                r.support, support, support_noise_m(self.config, r.force_n),
+                m.direction_kappa_, m.outlier_fraction_), 0.0)
+        return out
+
+    def history_loglik(self, x: NDArray[np.float64], last_power: float = 1.0
+                       ) -> NDArray[np.float64]:
+        """Log-likelihood of the readings so far, the newest raised to `last_power`."""
+        total = np.zeros(len(x))
+        for k, r in enumerate(self.readings):
+            power = last_power if k == len(self.readings) - 1 else 1.0
+            if power:
+                total += power * self._reading_loglik(x, r)
+        return total
+
+    def update(self, reading: Reading) -> None:
+        """Add a reading by tempering (Why: a precise reading against particles drawn from a
+        wide prior would leave one survivor): its likelihood is raised to powers rising to 1,
+        each step as large as keeps `ESS_FRACTION` of the particles effective; they are
+        resampled (systematically) below it, and moved at every step."""
+        self.readings.append(reading)
+        n = len(self.particles)
+        power = 0.0
+        if len(self.readings) == 1 and self.pool > 1:
+            # The first reading picks its particles from a larger draw of the prior (Why: its
+            # posterior is often several modes, and a mode the first particles miss is lost).
+            pool, free = self.prior.sample(self.pool * n, self.rng)
+            gain = self._reading_loglik(pool, reading)
+            power = self._tempering_step(np.zeros(len(pool)), gain, 1.0,
+                                         target=float(n))
+            index = _systematic(power * gain, self.rng)[
+                self.rng.permutation(len(pool))[:n] % len(pool)]
+            self.particles, self.free = pool[index], free[index]
+            self.logw = np.zeros(n)
+        previous = self.loglik.copy()
+        increment = self._reading_loglik(self.particles, reading)
+        if power > 0:
+            previous, increment = self._move(previous, increment, power)
+        while power < 1.0:
+            step = self._tempering_step(self.logw, increment, 1.0 - power)
+            power += step
+            self.logw = self.logw + step * increment
+            if _ess(self.logw) < ESS_FRACTION * n:
+                index = _systematic(self.logw, self.rng)
+                self.particles, self.free = self.particles[index], self.free[index]
+                previous, increment = previous[index], increment[index]
+                self.logw = np.zeros(n)
+            previous, increment = self._move(previous, increment, power)
+        self.loglik = previous + increment
+        if (self.restarts < self.max_restarts and not (self.recheck and self._restarting)
+                and self._misfits(increment)):
+            self._restart()
+
+    def _misfits(self, increment: NDArray[np.float64]) -> bool:
+        """No particle explains the newest reading, or (`recheck`) the best particle of the
+        whole history misfits one of its readings (Why: a settled wrong hypothesis, kept
+        because the outlier term tolerates a misfit reading, is the max_probes failure;
+        the true state, when found, explains every reading)."""
+        misfit = self._misfit_loglik()
+        if increment.max() < misfit:
+            return True
+        if not self.recheck or len(self.readings) < 2:
+            return False
+        best = self.particles[int(np.argmax(self.loglik))][None]
+        return min(float(self._reading_loglik(best, r)[0]) for r in self.readings) < misfit
+
+    def _misfit_loglik(self) -> float:
+        """A reading's log-likelihood when its support point misses by 3 σ and its height by
+        4 σ: below this at every particle, no hypothesis explains the reading."""
+        m = self.model
+        span = 2 * self.geometry.peg_radius_m
+        value = float(robust_log_density(np.array([3 * self.spread * m.support_std_m_]),
+                                          self.spread * m.support_std_m_,
+                                          m.outlier_fraction_, 2, span)[0])
+        if self.use_pose:
+            value += float(robust_log_density(np.array([4 * self.spread * m.height_std_m_]),
+                                               self.spread * m.height_std_m_,
+                                               m.outlier_fraction_, 1,
+                                               1e-3)[0])
+        return value
+
+    def _restart(self) -> None:
+        """Start again from a fresh draw of the prior and re-read the whole history (Why:
+        the particles have settled in a hypothesis that the newest reading contradicts,
+        and the true one has died out; this is rare and costs a pass over the history)."""
+        readings = self.readings
+        saved = (self.particles, self.free, self.loglik, self.logw)
+        self.restarts += 1
+        n = len(self.particles)
+        self.particles, self.free = self.prior.sample(n, self.rng)
+        self.loglik, self.logw = np.zeros(n), np.zeros(n)
+        self.readings = []
+        self._restarting = True
+        for reading in readings:
+            self.update(reading)
+        self._restarting = False
+        if self.recheck and self.loglik.max() < saved[2].max():
+            # keep the better of the two searches (by the best history likelihood)
+            self.particles, self.free, self.loglik, self.logw = saved
+
+    def plausible_offsets(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The divergence guard's plausible offsets o and their weights: a fixed uniform draw
+        of o over the prior's square, each paired with the nuisances (tilts, grasp, flags) of
+        a particle drawn by weight, kept (weight 1) if its history log-likelihood is within
+        `PLAUSIBLE_NATS` of the best hypothesis found (a particle or a draw; the weights are
+        all zero if no draw is). Why not the particles
+        alone: after ambiguous probes (over a tilted plate the offset along the plate's level
+        line is not seen until the face reaches the hole) they can sit in one part of a
+        split posterior, and a move that is safe for them takes the true offset past the
+        limit (a corner start, |o| 11-13 mm, needs only a 2-4 mm wrong move). The nuisances
+        are usually pinned down early (the heights give the tilt); the offset is not."""
+        n = len(self._plausible_o)
+        pick = _systematic(self.logw, self.rng)
+        pick = pick[np.arange(n) % len(pick)]
+        x = self.particles[pick].copy()
+        x[:, 0:2] = self._plausible_o
+        loglik = self.history_loglik(x)
+        best = max(float(loglik.max()), float(self.loglik.max()))
+        keep = (loglik >= best - PLAUSIBLE_NATS).astype(float)
+        return self._plausible_o, keep / max(keep.sum(), 1.0)
+
+    def hole_spread(self) -> float:
+        """The posterior's rms spread of the hole's place (m)."""
+        w, u0 = self.weights(), self.tip_over_hole(self.particles)
+        return float(np.sqrt(w @ ((u0 - w @ u0) ** 2).sum(axis=1)))
+
+    def weights(self) -> NDArray[np.float64]:
+        w = np.exp(self.logw - self.logw.max())
+        return w / w.sum()
+
+    @staticmethod
+    def _tempering_step(logw: NDArray[np.float64], increment: NDArray[np.float64],
+                        most: float, target: float | None = None) -> float:
+        """The largest power step (<= `most`) that keeps an ESS of `ESS_FRACTION` of the
+        particles (or `target`)."""
+        target = ESS_FRACTION * len(increment) if target is None else target
+        if _ess(logw + most * increment) >= target:
+            return most
+        lo, hi = 0.0, most
+        for _ in range(30):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if _ess(logw + mid * increment) >= target else (lo, mid)
+        return max(lo, 1e-4)
+
+    def _move(self, previous: NDArray[np.float64], increment: NDArray[np.float64],
+              power: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Differential-evolution Metropolis moves (Why: the posterior is often several
+        separate modes, which a jump along the difference of two particles crosses and a
+        fixed Gaussian step does not): x' = x + γ (x_a − x_b), alternating with local
+        random-walk steps, on the free components only, each accepted on the tempered
+        history. Returns the moved particles' earlier and newest log-likelihoods."""
+        x, free = self.particles, self.free
+        n = len(x)
+        last = self.readings[-1]
+        for k in range(self.moves):
+            if k % 2 == 0:  # a jump along the difference of two particles
+                gamma = (1.0, 0.5)[(k // 2) % 2]
+                a, b = self.rng.integers(0, n, n), self.rng.integers(0, n, n)
+                step = gamma * (x[a] - x[b])
+            else:  # a local random-walk step, coarse to fine
+                scale = (1.0, 0.3, 0.1)[(k // 2) % 3]
+                step = self.rng.normal(0.0, 1.0, x.shape) * scale * _LOCAL_STEP
+            proposal = x + step * free
+            prior_new = self.prior.log_density(proposal, free)
+            inside = np.isfinite(prior_new)
+            new_prev = np.full(n, -np.inf)
+            new_inc = np.zeros(n)
+            new_prev[inside] = self.history_loglik(proposal[inside], 0.0)
+            new_inc[inside] = self._reading_loglik(proposal[inside], last)
+            accept = (np.log(self.rng.random(n)) < new_prev + power * new_inc + prior_new
+                      - previous - power * increment - self.prior.log_density(x, free))
+            x = np.where(accept[:, None], proposal, x)
+            previous = np.where(accept, new_prev, previous)
+            increment = np.where(accept, new_inc, increment)
+            if k % 2 == 1:  # and a switch of one nuisance on or off
+                x, free, previous, increment = self._switch(x, free, previous, increment,
+                                                            power)
+        self.particles, self.free = x, free
+        return previous, increment
+
+    def _switch(self, x: NDArray[np.float64], free: NDArray[np.bool_],
+                previous: NDArray[np.float64], increment: NDArray[np.float64], power: float
+                ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64],
+                           NDArray[np.float64]]:
+        """Turn one nuisance of each particle on (a fresh draw from its prior) or off (zero),
+        or flip a flag; accepted on the likelihood ratio alone (the prior proposes the new
+        value, and on and off are equally likely a priori). Why: without it a hypothesis
+        (say, "the grasp is offset") that the first resamplings lose never comes back, and
+        the filter can settle in a wrong one that its outlier term tolerates."""
+        n = len(x)
+        group = self.rng.integers(0, 5, n)
+        fresh, fresh_free = self.prior.sample(n, self.rng, present=1.0)
+        proposal, proposal_free = x.copy(), free.copy()
+        for g, k in enumerate((2, 4, 6)):
+            pick = group == g
+            on = pick & ~free[:, k]
+            off = pick & free[:, k]
+            proposal[on, k:k + 2] = fresh[on, k:k + 2]
+            proposal_free[on, k:k + 2] = True
+            proposal[off, k:k + 2] = 0.0
+            proposal_free[off, k:k + 2] = False
+        for g, k in ((3, 8), (4, 9)):
+            pick = group == g
+            proposal[pick, k] = 1.0 - x[pick, k]
+        del fresh_free
+        new_prev = self.history_loglik(proposal, 0.0)
+        new_inc = self._reading_loglik(proposal, self.readings[-1])
+        accept = (np.log(self.rng.random(n)) < new_prev + power * new_inc
+                  - previous - power * increment)
+        return (np.where(accept[:, None], proposal, x),
+                np.where(accept[:, None], proposal_free, free),
+                np.where(accept, new_prev, previous), np.where(accept, new_inc, increment))
+
+    def predict(self, x: NDArray[np.float64], moved: NDArray[np.float64]
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+        """Each particle's reading of a probe with the tip moved by `moved` (m) from the
+        reset's commanded pose: flange height (m), support point (m) and inserted."""
+        m, geo = self.model, self.geometry
+        u = self.tip_over_hole(x) + moved
+        p = contact_model(u, x[:, 2:4], x[:, 4:6], geo, self.levers, x[:, 8])
+        height = np.where(p.fits, 0.0, p.height) + geo.peg_length_m * np.cos(
+            np.hypot(x[:, 4], x[:, 5])) + m.height_offset_m_
+        support = tip_shift(x[:, 6:8], x[:, 4:6], geo.peg_length_m) + p.support(m.flat_slope_)
+        return height, support, np.hypot(u[:, 0], u[:, 1]) < geo.capture_radius_m
+
+    def best_target(self, candidates: int, active: bool, safe_radius_m: float
+                    ) -> NDArray[np.float64]:
+        """Where to put the tip next, as the move t from the reset's commanded pose (m).
+
+        Passive: the posterior mean of the hole. Active: of candidate probes (the holes of
+        some particles, the mean), the one that leaves the least expected spread of the
+        hole's place: for each particle of a subsample taken as the truth, the reading it
+        predicts weighs the others by how alike their predictions are (an insertion ends the
+        search: spread 0). Why: after one probe on a tilted part the posterior is wide and
+        often split, and the probe most likely to insert is a gamble where one that splits
+        the hypotheses is not. Candidates: the mean, the holes of `candidates` particles,
+        and (`half_steps`) half steps toward each and known steps around the tip. The
+        divergence guard drops those whose move would take the commanded wrist beyond
+        `safe_radius_m` of the taught pose for more than `RISK_POSTERIOR` of the particles,
+        or more than `RISK_PLAUSIBLE` of the plausible set (`guard`, `plausible_offsets`;
+        without it `RISK_PRIOR` of the prior's offsets); if none is left, the least risky.
+        The chosen target's two risks are kept in `last_risks`."""
+        x, w = self.particles, self.weights()
+        u0 = self.tip_over_hole(x)
+        mean = -(w @ u0)
+        if not active:
+            return mean
+        rng = self.rng
+        pick = _systematic(np.log(w + 1e-300), rng)[rng.choice(len(x), size=min(192, len(x)),
+                                                                replace=False)]
+        sub, sub_u0 = x[pick], u0[pick]
+        holes = np.vstack([mean, -u0[rng.choice(len(x), size=candidates, p=w)]])
+        if self.half_steps and self.hole_spread() > WIDE_POSTERIOR_M:
+            # Half steps from where the tip is, toward each candidate (Why: from a corner,
+            # or between two modes, the full move to either mode's hole is too risky, and
+            # probing the mean again reads nothing new).
+            # And steps of known length in 8 directions (Why: over a tilted plate the
+            # hypotheses that every probe so far leaves standing lie along the plate's
+            # level line, where the particles' holes all are; a step across it, bringing
+            # the face's lowest point over one hypothesis' hole, splits them).
+            here = self.readings[-1].moved
+            angles = np.arange(8) * np.pi / 4
+            ring = np.concatenate([r * np.column_stack([np.cos(angles), np.sin(angles)])
+                                   for r in RING_STEPS_M])
+            extra = np.vstack([here + 0.5 * (holes - here), here + ring])
+            # not where a probe already read (the model may promise a split that the
+            # contact does not give, and a repeated probe reads the same)
+            probed = np.array([r.moved for r in self.readings])
+            gap = np.hypot(*(extra[:, None, :] - probed[None]).transpose(2, 0, 1)).min(axis=1)
+            holes = np.vstack([holes, extra[gap > REPEAT_GAP_M]])
+        plausible_o, plausible_w = self.plausible_offsets() if self.guard else (None, None)
+        scale_h = 3.0 * self.model.height_std_m_
+        scale_c = 2.0 * self.model.support_std_m_
+        best, best_score, best_risks = None, np.inf, (0.0, 0.0)
+        safest, lowest, safest_risks = mean, np.inf, (0.0, 0.0)
+        prior_o = self._prior_offsets
+        for t in holes:
+            risk_post = float(np.mean(np.hypot(*(sub[:, 0:2] + t).T) > safe_radius_m))
+            if plausible_o is None:
+                risk_prior = float(np.mean(np.hypot(*(prior_o + t).T) > safe_radius_m))
+            else:
+                risk_prior = float(plausible_w @ (np.hypot(*(plausible_o + t).T)
+                                                  > safe_radius_m))
+            if risk_post + risk_prior < lowest:
+                safest, lowest, safest_risks = t, risk_post + risk_prior, (risk_post,
+                                                                          risk_prior)
+            if risk_post > RISK_POSTERIOR or risk_prior > (RISK_PLAUSIBLE if self.guard
+                                                            else RISK_PRIOR):
+                continue
+            height, support, inserted = self.predict(sub, t)
+            y = np.column_stack([height / scale_h, support / scale_c])
+            if not self.use_pose:
+                y = y[:, 1:]
+            norms = (y * y).sum(axis=1)
+            dist = norms[:, None] + norms[None, :] - 2.0 * (y @ y.T)
+            kernel = np.exp(-0.5 * np.clip(dist, 0.0, 50.0)) * (inserted[:, None] == inserted)
+            w = kernel / kernel.sum(axis=0, keepdims=True)
+            centre = w.T @ sub_u0
+            spread = w.T @ (sub_u0 ** 2).sum(axis=1) - (centre ** 2).sum(axis=1)
+            score = float(np.mean(np.where(inserted, 0.0, spread)))
+            if score < best_score:
+                best, best_score, best_risks = t, score, (risk_post, risk_prior)
+        self.last_risks = safest_risks if best is None else best_risks
+        return safest if best is None else best

@@ -1,0 +1,100 @@
+"""The contact-filter policy and its one training recipe (`pih fit-filter`)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from learners.data.probe_sequences import POSE_SIZE, collect_sequences
+from learners.policies.contact_filter.belief import ContactFilter, Prior
+from learners.policies.contact_filter.geometry import Geometry
+from learners.policies.contact_filter.measurement import ContactFilterModel, read_probe
+from peg_env.config import PegInHoleConfig, at_cad_geometry, build_config
+
+
+def recipe_config(config: PegInHoleConfig | None = None) -> PegInHoleConfig:
+    """The training recipe's configuration for a cell: the randomized preset (every
+    per-episode draw, the real sensor and robot) at `config`'s CAD geometry (radii,
+    clearance, chamfer, length), with no fixed tilt or grasp error of its own."""
+    return at_cad_geometry(build_config("randomized"), config or PegInHoleConfig())
+
+
+def fit_filter(config: PegInHoleConfig | None = None, n_probes: int = 1200, seed: int = 0
+               ) -> tuple[ContactFilterModel, dict[str, NDArray[np.float64]]]:
+    """The whole recipe: collect `n_probes` probes under `recipe_config(config)` and fit."""
+    recipe = recipe_config(config)
+    data = collect_sequences(recipe, n_probes, seed)
+    return ContactFilterModel().fit(data, recipe), data
+
+
+class ContactFilterPolicy:
+    """Probe at the estimate, then after each probe update the contact filter and put the tip
+    where the posterior says the hole is (`active`: at the candidate probe expected to leave
+    the least spread of the hole's place, `ContactFilter.best_target`).
+
+    Ablation switches (issue 20): `use_pose` (the contact height), `use_history` (False: the
+    posterior from the last probe alone, as a one-wrench reader), `active`. Deterministic: the
+    particles are drawn from `seed` at every `reset`. Reads `obs[:6]` (the wrench) and
+    `obs[-6:]` (the pose, `episode.observe_pose`); nothing from `info`."""
+
+    name = "contact-filter"
+    needs_pose = True
+
+    def __init__(self, model: ContactFilterModel, config: PegInHoleConfig,
+                 n_particles: int = 4000, seed: int = 0, use_pose: bool = True,
+                 use_history: bool = True, active: bool = True, moves: int = 4,
+                 candidates: int = 40, prior_margin: float = 1.5, spread: float = 1.0,
+                 guard: bool = False, half_steps: bool = False, recheck: bool = False
+                 ) -> None:
+        self.guard, self.half_steps, self.recheck = guard, half_steps, recheck
+        self.model = model
+        self.config = config
+        self.n_particles = n_particles
+        self.seed = seed
+        self.use_pose = use_pose
+        self.use_history = use_history
+        self.active = active
+        self.moves = moves
+        self.candidates = candidates
+        self.prior_margin = prior_margin
+        self.spread = spread
+        self.geometry = Geometry.from_config(config)
+        known = [self.geometry.peg_radius_m, self.geometry.hole_radius_m,
+                 self.geometry.peg_length_m, self.geometry.capture_radius_m]
+        if not np.allclose(model.geometry_m_, known, rtol=0, atol=1e-9):
+            raise ValueError(f"the contact-filter model was fitted for the geometry "
+                             f"{model.geometry_m_} (R, R_h, L, capture; m), not {known}: "
+                             "fit one at this geometry (pih fit-filter --config ...)")
+        self.prior = Prior.for_config(config, prior_margin)
+        self.reset()
+
+    def reset(self) -> None:
+        self._rng = np.random.default_rng(self.seed)
+        self._reference: NDArray[np.float64] | None = None
+        self.filter = self._new_filter()
+
+    def _new_filter(self) -> ContactFilter:
+        return ContactFilter(self.model, self.config, self.prior, self.n_particles, self._rng,
+                             self.use_pose, self.moves, spread=self.spread,
+                             guard=self.guard, half_steps=self.half_steps,
+                             recheck=self.recheck)
+
+    def act(self, obs: NDArray[np.float32], info: dict[str, Any]) -> NDArray[np.float64]:
+        pose = np.asarray(obs[-POSE_SIZE:], dtype=float)
+        if self._reference is None:  # the reset's hover pose: probe at the estimate first
+            self._reference = pose[0:2].copy()
+            return np.zeros(2)
+        reading = read_probe(obs, self._reference, self.geometry.peg_length_m)
+        if not self.use_history:
+            self.filter = self._new_filter()
+        self.filter.update(reading)
+        safe = self.config.episode.divergence_limit_m - 5e-4
+        target = self.filter.best_target(self.candidates, self.active, safe)
+        limit = self.config.episode.divergence_limit_m - 1e-3
+        size = np.hypot(*target)
+        if size > limit:  # never command past the divergence limit around the estimate
+            target *= limit / size
+        bound = self.config.episode.max_action_m
+        return np.clip(self._reference + target - pose[0:2], -bound, bound)
