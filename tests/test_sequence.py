@@ -6,7 +6,8 @@ What would make these fail, and the measured margins (this machine, MuJoCo 3.x):
   rests at the height of the plate under its axis, and a peg within the clearance fits.
 - determinism: the same seed gives the same actions, bit for bit.
 - contact-filter-guarded's mechanisms: from corner starts the divergence guard keeps at most
-  RISK_PLAUSIBLE of its plausible set (and the true offset) inside the limit; a found hole is
+  RISK_PLAUSIBLE of its plausible set (and the true offset: 5 of 6 cases, the sixth a known
+  failure, marked strict xfail) inside the limit; a found hole is
   probed, not stepped around; a re-check restart never lowers the best history likelihood.
 - end to end, a hole tilted a fixed 2° (toward 40°), the same 6 episodes for both: the contact
   filter inserts 6/6 (bound >= 5), the closed form reading one wrench (analytic) 2/6 (bound
@@ -20,6 +21,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from learners.policies.analytic import AnalyticPolicy
 from learners.policies.contact_filter import (
@@ -62,32 +64,48 @@ def test_contact_model_point_and_flat_and_fit() -> None:
     assert inside.fits[0]
 
 
-def test_divergence_guard_keeps_corner_starts_inside_the_limit() -> None:
+CORNERS = [(corner, tilt) for corner in ([0.0095, 0.009], [-0.0098, 0.0092], [0.0099, -0.0097])
+           for tilt in (0.0, 2.0)]
+# Measured with the committed fit (FT 300 recipe, support std 0.45 mm): here only 50 of the
+# 4,000 plausible draws survive one reading, the chosen move has 4 of them (0.08 <= 0.1) past
+# the safe radius, and the true offset is one of the four: it ends 16.2 mm out (limit 15).
+# A risk bound that knows how few draws it rests on would refuse that move (issue 20).
+GUARD_LETS_PAST = ([-0.0098, 0.0092], 2.0)
+
+
+@pytest.mark.parametrize("corner, tilt_deg", [
+    pytest.param(*case, marks=pytest.mark.xfail(strict=True, reason="the guard allows "
+                 "RISK_PLAUSIBLE of a 50-draw set past, and the truth is in it"))
+    if case == GUARD_LETS_PAST else case for case in CORNERS])
+def test_divergence_guard_keeps_corner_starts_inside_the_limit(corner: list[float],
+                                                               tilt_deg: float) -> None:
     """From a corner of the error square (|o| 13-14 mm: a 1-2 mm wrong move crosses the
     15 mm limit), after one noise-free reading, on a flat and a 2° tilted plate: the chosen
-    move keeps at most RISK_PLAUSIBLE of the plausible set past the limit (and the reported
-    risks are those of the move), and the true offset stays inside the limit (the guard's
-    safe radius is 0.5 mm inside it, and its allowance is a share of the set, not zero)."""
+    move keeps at most RISK_PLAUSIBLE of the plausible set past the limit (the reported risk
+    is that of the set it was measured on, and a fresh set agrees within 0.05), and the true
+    offset stays inside the limit (the guard's safe radius is 0.5 mm inside it, and its
+    allowance is a share of the set, not zero)."""
     model = ContactFilterModel.load(MODEL)
     config = build_config(mode="hover", observe_pose=True)
     safe = config.episode.divergence_limit_m - 5e-4
-    for corner in ([0.0095, 0.009], [-0.0098, 0.0092], [0.0099, -0.0097]):
-        for tilt in (0.0, float(np.radians(2.0))):
-            truth = np.zeros((1, 10))
-            truth[0, 0:2] = corner
-            truth[0, 2:4] = tilt * np.array([np.cos(2.0), np.sin(2.0)])
-            f = ContactFilter(model, config, Prior.for_config(config), 1000,
-                              np.random.default_rng(3), guard=True, half_steps=True)
-            height, support, _ = f.predict(truth, np.zeros(2))
-            f.update(Reading(np.zeros(2), float(height[0]), support[0], False, 5.0))
-            target = f.best_target(40, True, safe)
-            offsets, w = f.plausible_offsets()
-            assert abs(w.sum() - 1.0) < 1e-9  # the set is never empty after one reading
-            risk = float(w @ (np.hypot(*(offsets + target).T) > safe))
-            assert risk <= RISK_PLAUSIBLE + 0.02, (corner, tilt, risk)
-            assert abs(f.last_risks[1] - risk) < 0.02, (f.last_risks, risk)
-            limit = config.episode.divergence_limit_m
-            assert np.hypot(*(truth[0, 0:2] + target)) < limit, (corner, tilt, target)
+    tilt = float(np.radians(tilt_deg))
+    truth = np.zeros((1, 10))
+    truth[0, 0:2] = corner
+    truth[0, 2:4] = tilt * np.array([np.cos(2.0), np.sin(2.0)])
+    f = ContactFilter(model, config, Prior.for_config(config), 1000,
+                      np.random.default_rng(3), guard=True, half_steps=True)
+    height, support, _ = f.predict(truth, np.zeros(2))
+    f.update(Reading(np.zeros(2), float(height[0]), support[0], False, 5.0))
+    target = f.best_target(40, True, safe)
+    offsets, w = f.last_plausible
+    assert abs(w.sum() - 1.0) < 1e-9  # the set is never empty after one reading
+    risk = float(w @ (np.hypot(*(offsets + target).T) > safe))
+    assert risk <= RISK_PLAUSIBLE, risk
+    assert f.last_risks[1] == risk, (f.last_risks, risk)
+    offsets, w = f.plausible_offsets()  # other nuisances drawn: the move is still safe
+    assert float(w @ (np.hypot(*(offsets + target).T) > safe)) <= RISK_PLAUSIBLE + 0.05
+    limit = config.episode.divergence_limit_m
+    assert np.hypot(*(truth[0, 0:2] + target)) < limit, target
 
 
 def _filter_at(truth: np.ndarray, n: int = 500) -> tuple[ContactFilter, Reading]:

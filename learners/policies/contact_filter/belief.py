@@ -415,7 +415,9 @@ class ContactFilter:
         `safe_radius_m` of the taught pose for more than `RISK_POSTERIOR` of the particles,
         or more than `RISK_PLAUSIBLE` of the plausible set (`guard`, `plausible_offsets`;
         without it `RISK_PRIOR` of the prior's offsets); if none is left, the least risky.
-        The chosen target's two risks are kept in `last_risks`."""
+        The chosen target's two risks are kept in `last_risks`, and the plausible set they
+        were measured on in `last_plausible` (a fresh `plausible_offsets` call draws other
+        nuisances)."""
         x, w = self.particles, self.weights()
         u0 = self.tip_over_hole(x)
         mean = -(w @ u0)
@@ -445,6 +447,7 @@ class ContactFilter:
             gap = np.hypot(*(extra[:, None, :] - probed[None]).transpose(2, 0, 1)).min(axis=1)
             holes = np.vstack([holes, extra[gap > REPEAT_GAP_M]])
         plausible_o, plausible_w = self.plausible_offsets() if self.guard else (None, None)
+        self.last_plausible = (plausible_o, plausible_w)
         scale_h = 3.0 * self.model.height_std_m_
         scale_c = 2.0 * self.model.support_std_m_
         best, best_score, best_risks = None, np.inf, (0.0, 0.0)
