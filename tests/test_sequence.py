@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from learners.models.wrench_features import centre_of_pressure
 from learners.policies.analytic import AnalyticPolicy
 from learners.policies.contact_filter import (
     RISK_PLAUSIBLE,
@@ -34,7 +35,9 @@ from learners.policies.contact_filter import (
     Prior,
     Reading,
     contact_model,
+    support_sensor_std_m,
 )
+from learners.policies.contact_filter.measurement import direction_log_density, fit_support_spread
 from peg_env.config import build_config
 from peg_env.env import PegInHoleEnv
 
@@ -106,6 +109,80 @@ def test_divergence_guard_keeps_corner_starts_inside_the_limit(corner: list[floa
     assert float(w @ (np.hypot(*(offsets + target).T) > safe)) <= RISK_PLAUSIBLE + 0.05
     limit = config.episode.divergence_limit_m
     assert np.hypot(*(truth[0, 0:2] + target)) < limit, target
+
+
+def _support_spread(config_name: str | None, seeds: int = 12) -> tuple[float, float]:
+    """The measured per-axis std of the support point over `seeds` converged probes at one
+    offset (only the sensor's noise differs between them), and the mean Fz (N)."""
+    config = build_config(config_name, mode="hover", pose_repeatability_m=0.0)
+    env = PegInHoleEnv(config)
+    supports, forces = [], []
+    for seed in range(seeds):
+        env.reset(seed=seed, options={"offset": (0.004, -0.002)})
+        obs, *_ = env.step(np.zeros(2))
+        supports.append(centre_of_pressure(obs[:6], config.geometry.peg_length_m)[0])
+        forces.append(float(obs[2]))
+    env.close()
+    spread = np.asarray(supports) - np.mean(supports, axis=0)
+    return float(np.sqrt(np.mean(spread ** 2))), float(np.mean(forces))
+
+
+def test_the_support_spread_the_filter_adds_is_the_sensors() -> None:
+    """The window-mean closed form `support_sensor_std_m` against 12 real-sensor (FT 300)
+    probes at one offset (std of 24 values: about 15 % sampling error; measured 0.366 mm against
+    0.368 mm, and 0.402 mm over 40 probes),
+    and exactly zero spread on the noise-free sensor; a refitted model adds that share to its
+    own, an older model (total spread) is used as it was."""
+    measured, force = _support_spread("real-sensor")
+    predicted = float(support_sensor_std_m(build_config("real-sensor"), force))
+    assert predicted == pytest.approx(0.365e-3, rel=0.02)  # FT 300 at 5 N: 0.37 mm
+    assert measured == pytest.approx(predicted, rel=0.35), (measured, predicted)
+    assert _support_spread(None, seeds=3)[0] < 1e-9  # the default, noise-free sensor
+    model = ContactFilterModel.load(MODEL)
+    clean, noisy = build_config(), build_config("real-sensor")
+    if model.support_std_excludes_sensor_:
+        assert model.support_std_m(clean, 5.0) == model.support_std_m_
+        assert model.support_std_m(noisy, 5.0) == pytest.approx(
+            np.hypot(model.support_std_m_, support_sensor_std_m(noisy, 5.0)))
+    old = ContactFilterModel.from_dict({**model.to_dict(), "support_std_excludes_sensor_": False})
+    assert old.support_std_m(noisy, 5.0) == old.support_std_m(clean, 5.0) == model.support_std_m_
+
+
+def test_the_fit_takes_the_training_sensors_share_out_of_the_support_spread() -> None:
+    """Residual sizes drawn Rayleigh with per-axis σ = hypot(0.25 mm, sensor 0.37 mm): the
+    fitted own spread is 0.25 mm (within 3 % on 20,000 draws); with no sensor share it is the
+    Rayleigh median estimate, as the fit was before the sensor was modelled."""
+    rng = np.random.default_rng(0)
+    own, sensor = 0.25e-3, np.full(20000, 0.37e-3)
+    error = np.hypot(*rng.normal(0.0, np.hypot(own, sensor[0]), (2, 20000)))
+    sigma, outliers, _ = fit_support_spread(error, sensor, 4.0, 0.02)
+    assert sigma == pytest.approx(own, rel=0.03) and outliers < 0.01
+    sigma, _, _ = fit_support_spread(error, np.zeros_like(sensor), 4.0, 0.02)
+    assert sigma == pytest.approx(float(np.median(error)) / np.sqrt(2 * np.log(2)), rel=1e-12)
+
+
+def test_the_direction_term_reads_the_models_own_error_under_sensor_noise() -> None:
+    """Supports of 0.5-5 mm whose direction errs by a von Mises of κ = 300 (the model's own),
+    read through 0.37 mm of sensor noise per axis (the FT 300 at 5 N): the likelihood over
+    the fit's grid of κ peaks at 300, not at the smaller κ the noisy directions alone
+    suggest; and with no noise the term's concentration is κ itself."""
+    rng = np.random.default_rng(1)
+    n, noise = 1500, 0.37e-3
+    size = rng.uniform(0.5e-3, 5e-3, n)
+    angle = rng.uniform(-np.pi, np.pi, n)
+    predicted = size[:, None] * np.column_stack([np.cos(angle), np.sin(angle)])
+    turned = angle + rng.vonmises(0.0, 300.0, n)
+    measured = size[:, None] * np.column_stack([np.cos(turned), np.sin(turned)])
+    measured += rng.normal(0.0, noise, (n, 2))
+    grid = (30.0, 100.0, 300.0, 1000.0, 3000.0)
+    scores = [sum(float(direction_log_density(m, p[None], noise, k, 0.0)[0])
+                  for m, p in zip(measured, predicted, strict=True)) for k in grid]
+    assert grid[int(np.argmax(scores))] == 300.0, scores
+    one = np.array([[0.002, 0.0]])
+    at = direction_log_density(np.array([0.002, 0.0]), one, 0.0, 300.0, 0.0)[0]
+    off = direction_log_density(np.array([0.002 * np.cos(0.1), 0.002 * np.sin(0.1)]), one,
+                                0.0, 300.0, 0.0)[0]
+    assert at - off == pytest.approx(300.0 * (1 - np.cos(0.1)), rel=1e-9)
 
 
 def _filter_at(truth: np.ndarray, n: int = 500) -> tuple[ContactFilter, Reading]:

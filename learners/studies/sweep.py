@@ -316,11 +316,16 @@ class Training:
 
     @property
     def model_file(self) -> str:
-        """The model's file, named by the GP recipe: the probes stay valid when the recipe
-        changes, the model and the evaluations that used it do not."""
+        """The model's file, named by the GP recipe or the contact filter's fit version: the
+        probes stay valid when the recipe changes, the model and the evaluations that used it
+        do not."""
         from learners.models.train import recipe_digest
 
-        return "model.json" if self.kind == "contact-filter" else f"model-{recipe_digest()}.npz"
+        if self.kind == "contact-filter":
+            from learners.policies.contact_filter.measurement import FIT_VERSION
+
+            return f"model-fit{FIT_VERSION}.json"
+        return f"model-{recipe_digest()}.npz"
 
 
 @dataclass(frozen=True)
@@ -403,8 +408,8 @@ def expand(spec: SweepSpec) -> list[Cell]:
 
     def stem(config_dict: dict[str, Any], policies: tuple[str, ...],
              training: Training | None = None) -> str:
-        model = {} if training is None or training.kind != "gp" else {
-            "model": training.model_file}  # a new GP recipe is a new evaluation
+        model = {} if training is None else {
+            "model": training.model_file}  # a new GP recipe or filter fit: a new evaluation
         return "eval-" + _digest(
             {"config": config_dict, "policies": policies, "protocol": spec.protocol,
              "episodes": episodes, "seed": spec.eval_seed, "protocols": asdict(protocols),

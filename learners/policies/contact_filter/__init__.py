@@ -58,6 +58,7 @@ from learners.policies.contact_filter.measurement import (
     Reading,
     read_probe,
     support_noise_m,
+    support_sensor_std_m,
 )
 from learners.policies.contact_filter.policy import (
     ContactFilterPolicy,
@@ -87,6 +88,7 @@ __all__ = [
     "Reading",
     "read_probe",
     "support_noise_m",
+    "support_sensor_std_m",
     "ContactFilterPolicy",
     "fit_filter",
     "recipe_config",

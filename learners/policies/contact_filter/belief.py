@@ -18,6 +18,7 @@ from learners.policies.contact_filter.measurement import (
     support_noise_m,
 )
 from peg_env.config import PegInHoleConfig, build_config
+from peg_env.probe import gac_steady_force_n
 
 STATE_DIM = 10
 # The random-walk step of the filter's local moves, per unknown (m, rad, rad, m, -, -).
@@ -134,6 +135,9 @@ class ContactFilter:
         self.restarts, self.max_restarts = 0, 2 + int(recheck)
         self.recheck, self._restarting = recheck, False
         self.spread = spread
+        # the support's spread at the GAC's steady force (the misfit test, the active choice)
+        self.typical_support_std_m = float(model.support_std_m(config,
+                                                               gac_steady_force_n(config)))
         self._prior_offsets = prior.sample(2000, np.random.default_rng(0))[0][:, 0:2]
         # the guard's offsets: a fixed uniform draw over the prior's square
         self._plausible_o = prior.sample(PLAUSIBLE_DRAWS, np.random.default_rng(1))[0][:, 0:2]
@@ -170,7 +174,7 @@ class ContactFilter:
         support = tip_shift(x[:, 6:8], x[:, 4:6], length) + p.support(m.flat_slope_)
         err = np.hypot(*(r.support - support).T)
         beta = np.exp(-p.slope / max(m.flat_slope_, 1e-12))
-        sigma = self.spread * (beta * m.flat_support_std_m_ + (1 - beta) * m.support_std_m_)
+        sigma = self.spread * m.support_std_m(self.config, r.force_n, beta)
         out += np.where(contact, robust_log_density(err, sigma, m.outlier_fraction_, 2, span),
                         np.log(m.outlier_fraction_ / span ** 2))
         if m.direction_kappa_ > 0:
@@ -245,8 +249,8 @@ class ContactFilter:
         4 σ: below this at every particle, no hypothesis explains the reading."""
         m = self.model
         span = 2 * self.geometry.peg_radius_m
-        value = float(robust_log_density(np.array([3 * self.spread * m.support_std_m_]),
-                                          self.spread * m.support_std_m_,
+        sigma = self.spread * self.typical_support_std_m
+        value = float(robust_log_density(np.array([3 * sigma]), sigma,
                                           m.outlier_fraction_, 2, span)[0])
         if self.use_pose:
             value += float(robust_log_density(np.array([4 * self.spread * m.height_std_m_]),
@@ -449,7 +453,7 @@ class ContactFilter:
         plausible_o, plausible_w = self.plausible_offsets() if self.guard else (None, None)
         self.last_plausible = (plausible_o, plausible_w)
         scale_h = 3.0 * self.model.height_std_m_
-        scale_c = 2.0 * self.model.support_std_m_
+        scale_c = 2.0 * self.typical_support_std_m
         best, best_score, best_risks = None, np.inf, (0.0, 0.0)
         safest, lowest, safest_risks = mean, np.inf, (0.0, 0.0)
         prior_o = self._prior_offsets

@@ -25,6 +25,9 @@ from learners.policies.contact_filter.geometry import (
 from peg_env.atomic_io import write_text_atomic
 from peg_env.config import PegInHoleConfig
 
+# The fit's version, in the sweep's model file name (a new fit is a new evaluation): 2 takes
+# the training sensor's share out of the support's spreads (`support_sensor_std_m`).
+FIT_VERSION = 2
 SOFT_WRIST_NM_PER_RAD = 1000.0  # below this a wrist counts as soft (rotates under the moment)
 
 
@@ -52,27 +55,49 @@ def read_probe(obs: NDArray[np.float32], reference_xy: NDArray[np.float64], leve
 
 
 def support_noise_m(config: PegInHoleConfig, force_n: float) -> float:
-    """How far the sensor alone can move the support point read at `force_n` (m): the
-    torque's noise and resolution, and the lateral force's times the lever (the robot knows
-    its sensor's figures), over Fz; a floor of 5 µm."""
+    """The support's noise scale for its direction (m): the sensor's share of the reported
+    support's spread (`support_sensor_std_m`), with a floor of 5 µm. (Before the sensor was
+    modelled per window it was a per-sample bound, 2.3 mm on the FT 300 at 5 N against the
+    0.37 mm the probe's window mean shows: a kappa fitted under it was read at a fraction.)"""
+    return max(float(support_sensor_std_m(config, force_n)), 5e-6)
+
+
+def support_sensor_std_m(config: PegInHoleConfig, force_n: float | NDArray[np.float64]
+                         ) -> float | NDArray[np.float64]:
+    """Per-axis std of the support point a converged probe reports (m), from the sensor alone.
+
+    The support is x = (-My - L Fx)/Fz (`centre_of_pressure`), so per sample its noise is
+    hypot(σ_M, L σ_F)/Fz; the probe reports the mean over its convergence window, which holds
+    window × rate independent samples (a sensor streaming slower than the control loop is read
+    held: each of its samples counts once). Quantisation adds step²/12 per sample, averaged
+    down only when noise dithers it. A low-pass filter keeps the mean's variance for windows
+    much longer than its time constant, so it is not modelled. Why: the robot knows its
+    sensor's figures, and a likelihood as wide as the training sensor's noise wastes a clean
+    sensor's readings (soft-wrist 30/40 against 36/40 on a development set)."""
     s, lever = config.sensor, config.geometry.peg_length_m
-    moment = (s.torque_noise_std_nm + s.torque_resolution_nm
-              + lever * (s.force_noise_std_n + s.force_resolution_n))
-    return max(moment / max(force_n, 1e-3), 5e-6)
+    samples = max(1.0, config.probe.convergence_window_s
+                  * (s.sample_rate_hz or config.wrist.control_rate_hz))
+    noise = float(np.hypot(s.torque_noise_std_nm, lever * s.force_noise_std_n))
+    step = float(np.hypot(s.torque_resolution_nm, lever * s.force_resolution_n))
+    variance = noise ** 2 / samples + step ** 2 / 12 / (samples if noise > step else 1.0)
+    return np.sqrt(variance) / np.maximum(force_n, 1e-3)
 
 
 def direction_log_density(measured: NDArray[np.float64], predicted: NDArray[np.float64],
                            noise_m: float, kappa: float, outliers: float
                            ) -> NDArray[np.float64]:
-    """Log density of the support's direction: von Mises of concentration κ·q about the
-    predicted direction, q = how far both points stand out of the sensor's noise (a tiny
-    support point still points the right way on a clean sensor: a soft wrist resting 8 mm
-    off the hole reads 0.07 mm, toward the offset), mixed with uniform outliers."""
-    size_m = np.hypot(*np.atleast_2d(measured).T)
+    """Log density of the support's direction: von Mises about the predicted direction,
+    mixed with uniform outliers. Its concentration combines the model's own direction error
+    (1/κ, in rad²) with the angle the sensor's noise turns a support of the predicted size
+    by (noise²/size²): k = 1/(1/κ + noise²/size²). Why: a tiny support point still points the
+    right way on a clean sensor (a soft wrist resting 8 mm off the hole reads 0.07 mm, toward
+    the offset), while under a noisy one (the FT 300: 0.37 mm at 5 N) a 1 mm support's
+    direction is worth k ≈ 7 whatever κ is, so κ is fitted as the model's own."""
     size_p = np.hypot(predicted[:, 0], predicted[:, 1])
-    q = (size_m ** 2 / (size_m ** 2 + noise_m ** 2)) * (size_p ** 2 / (size_p ** 2 + noise_m ** 2))
+    size_m = np.hypot(*np.atleast_2d(measured).T)
     cos = (predicted @ np.atleast_2d(measured).T)[:, 0] / np.maximum(size_m * size_p, 1e-15)
-    k = kappa * q
+    k = (1.0 / (1.0 / kappa + noise_m ** 2 / np.maximum(size_p, 1e-12) ** 2) if kappa > 0
+         else np.zeros_like(size_p))
     # exp(k (cos - 1)) / (2π I0(k) e^-k): I0(k) e^-k ~ 1/sqrt(2π k) for large k
     scaled_i0 = np.where(k < 50, np.i0(np.minimum(k, 50)) * np.exp(-np.minimum(k, 50)),
                          1 / np.sqrt(2 * np.pi * np.maximum(k, 1e-12)))
@@ -88,15 +113,30 @@ class ContactFilterModel:
     cos g (m; the contact's penetration), the robust spread of that height and of the support
     point (m), the fraction of outliers (probes the rigid model cannot explain: a peg partly
     in the bore, a soft wrist turned under the moment) and the relative face slope below which
-    a contact counts as flat (`ContactPrediction.support`), chosen by likelihood on a grid."""
+    a contact counts as flat (`ContactPrediction.support`), chosen by likelihood on a grid.
+
+    The support's spreads are the contact model's own error: the training sensor's share
+    (`support_sensor_std_m`) is taken out in the fit, and the filter adds back the share of
+    the sensor it runs with (`support_std_excludes_sensor_`; a model fitted before that
+    distinction holds the total spread, and is used as it was)."""
 
     def __init__(self, flat_slopes: tuple[float, ...] = (1e-5, 3e-5, 1e-4, 3e-4, 1e-3, 3e-3),
                  outlier_sigmas: float = 4.0, knots: int = 15,
-                 kappas: tuple[float, ...] = (0.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0)) -> None:
+                 kappas: tuple[float, ...] = (0.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0,
+                                               10000.0)) -> None:
         self.flat_slopes = flat_slopes
         self.kappas = kappas
         self.outlier_sigmas = outlier_sigmas
         self.knots = knots
+
+    def support_std_m(self, config: PegInHoleConfig, force_n: float | NDArray[np.float64],
+                      flat: float | NDArray[np.float64] = 0.0) -> float | NDArray[np.float64]:
+        """The support's spread (m) under `config`'s sensor at `force_n`: the model's own
+        (`flat`: the share of the flat contact's, 0-1) with the sensor's added."""
+        own = flat * self.flat_support_std_m_ + (1 - flat) * self.support_std_m_
+        if not self.support_std_excludes_sensor_:
+            return own
+        return np.hypot(own, support_sensor_std_m(config, force_n))
 
     def levers(self, geometry: Geometry) -> LeverTable:
         """The fitted flat-contact lever table."""
@@ -131,13 +171,12 @@ class ContactFilterModel:
         rise = pose[ok, 5] - prediction.height[ok] - length * np.cos(np.hypot(*state[ok, 2:4].T))
         self.height_offset_m_ = float(np.median(rise))
         self.height_std_m_ = float(1.4826 * np.median(np.abs(rise - self.height_offset_m_)))
+        sensor = support_sensor_std_m(config, data["wrench"][ok, 2])
+        span = 2 * geometry.peg_radius_m
         best = None
         for flat in self.flat_slopes:
             error = np.hypot(*(measured - shift - prediction.support(flat)[ok]).T)
-            sigma = float(np.median(error) / np.sqrt(2 * np.log(2)))  # Rayleigh median
-            outliers = float(np.mean(error > self.outlier_sigmas * sigma))
-            loglik = float(np.sum(robust_log_density(error, sigma, outliers, 2,
-                                                      2 * geometry.peg_radius_m)))
+            sigma, outliers, loglik = fit_support_spread(error, sensor, self.outlier_sigmas, span)
             if best is None or loglik > best[0]:
                 best = (loglik, flat, sigma, outliers)
         _, self.flat_slope_, self.support_std_m_, self.outlier_fraction_ = best
@@ -148,8 +187,9 @@ class ContactFilterModel:
         error = np.hypot(*(measured - predicted).T)
         flat = prediction.slope[ok] == 0
         self.flat_support_std_m_ = float(max(
-            np.median(error[flat]) / np.sqrt(2 * np.log(2)), self.support_std_m_)
-            if flat.sum() >= 10 else self.support_std_m_)
+            fit_support_spread(error[flat], sensor[flat], self.outlier_sigmas, span)[0],
+            self.support_std_m_) if flat.sum() >= 10 else self.support_std_m_)
+        self.support_std_excludes_sensor_ = True
         noise = np.array([support_noise_m(config, f) for f in data["wrench"][ok, 2]])
         scores = [(float(sum(direction_log_density(mi, pi[None], ni, kappa,
                                                      self.outlier_fraction_)[0]
@@ -165,6 +205,7 @@ class ContactFilterModel:
         out: dict[str, Any] = {k: getattr(self, k) for k in (
             "height_offset_m_", "height_std_m_", "support_std_m_", "flat_support_std_m_",
             "outlier_fraction_", "flat_slope_", "direction_kappa_", "n_probes_")}
+        out["support_std_excludes_sensor_"] = bool(self.support_std_excludes_sensor_)
         out["geometry_m_"] = [float(v) for v in self.geometry_m_]
         out["lever_d_m_"] = [float(v) for v in self.lever_d_m_]
         out["lever_m_"] = self.lever_m_.tolist()
@@ -181,6 +222,8 @@ class ContactFilterModel:
                   "outlier_fraction_", "flat_slope_", "direction_kappa_"):
             setattr(model, k, float(values[k]))
         model.n_probes_ = int(values.get("n_probes_", 0))
+        model.support_std_excludes_sensor_ = bool(values.get("support_std_excludes_sensor_",
+                                                             False))
         model.geometry_m_ = [float(v) for v in values["geometry_m_"]]
         model.lever_d_m_ = np.asarray(values["lever_d_m_"], dtype=float)
         model.lever_m_ = np.asarray(values["lever_m_"], dtype=float)
@@ -189,6 +232,21 @@ class ContactFilterModel:
     @classmethod
     def load(cls, path: str | Path) -> ContactFilterModel:
         return cls.from_dict(json.loads(Path(path).read_text(encoding="utf-8")))
+
+
+def fit_support_spread(error: NDArray[np.float64], sensor: NDArray[np.float64],
+                outlier_sigmas: float, span: float) -> tuple[float, float, float]:
+    """The model's own support spread σ (m): the robust total spread (the Rayleigh median of
+    the residuals' sizes) less the training sensor's share in quadrature (its median over
+    the probes; at least a tenth of the total is kept). The outlier fraction is the share of
+    residuals past `outlier_sigmas` hypot(σ, sensor_i). Returns (σ, outlier fraction, the
+    log-likelihood with those per-probe spreads)."""
+    total = float(np.median(error) / np.sqrt(2 * np.log(2)))
+    sigma = float(np.sqrt(max(total ** 2 - float(np.median(sensor ** 2)), (0.1 * total) ** 2)))
+    spread = np.hypot(sigma, sensor)
+    outliers = float(np.mean(error > outlier_sigmas * spread))
+    loglik = float(np.sum(robust_log_density(error, spread, outliers, 2, span)))
+    return sigma, outliers, loglik
 
 
 def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:
