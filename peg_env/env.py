@@ -18,9 +18,9 @@ from .physics import SimulationUnstable
 from .probe import Prober, ProbeResult
 from .rendering import SceneRenderer, require_display
 from .scene import grasp_pose, tilt_quat, tilt_vector
+from .sensor import WRENCH_LABELS as WRENCH_LABELS  # re-exported: its old home
 from .sensor import WrenchSensor
 
-WRENCH_LABELS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
 # Failures that are terminal states of the task (the paper declares failure there), as opposed
 # to limits of an episode or of the simulator, which truncate it.
 TERMINAL_FAILURES = ("diverged", "off_surface")

@@ -28,6 +28,8 @@ from numpy.typing import NDArray
 if TYPE_CHECKING:
     from .config import SensorConfig
 
+WRENCH_LABELS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")  # the sensor's components, in wrench order
+
 
 class WrenchSensor:
     """Tared, optionally noisy and filtered 6-D wrench [Fx, Fy, Fz (N), Mx, My, Mz (N·m)]."""

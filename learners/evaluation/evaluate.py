@@ -373,7 +373,7 @@ def _floored_inputs(model: Any) -> tuple[str, ...] | None:
     """The wrench components a GP fitted with an input floor reads (None: the old scaling)."""
     if getattr(model, "input_floor", None) is None or not hasattr(model, "active_inputs_"):
         return None
-    from peg_env.env import WRENCH_LABELS
+    from peg_env.sensor import WRENCH_LABELS
 
     return tuple(name for name, on in zip(WRENCH_LABELS, model.active_inputs_, strict=True) if on)
 

@@ -23,6 +23,7 @@ import numpy as np
 from learners.models.gp import DEFAULT_INPUT_FLOOR
 from learners.reporting.results_readme import SENSOR_POLICIES, below_target, sensor_table
 from peg_env.config import PegInHoleConfig, build_config, load_yaml, resolve_config_path
+from peg_env.sensor import WRENCH_LABELS
 
 __all__ = ["Condition", "StudySettings", "conditions", "run_sensor_study", "write_report"]
 
@@ -164,7 +165,7 @@ def input_report(data_path: Path, seed: int) -> dict[str, Any]:
                                         for v, a in zip(physical, full.active_inputs_,
                                                         strict=True)]
     removed = {}
-    for c, name in enumerate(WRENCH):
+    for c, name in enumerate(WRENCH_LABELS):
         if full.active_inputs_[c]:
             held = W.copy()
             held[:, c] = W[train, c].mean()
@@ -236,7 +237,6 @@ def _model_summary(path: Path) -> dict[str, Any]:
 
 
 POLICY_ORDER = SENSOR_POLICIES  # the report's columns
-WRENCH = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
 
 
 def write_report(aggregate: dict[str, Any], results: Path,
@@ -266,7 +266,8 @@ def markdown(aggregate: dict[str, Any], command: str) -> str:
         "| scaling | inputs read | sign accuracy x, y | RMSE x, y (mm) |", "|---|---|---|---|"]
     for name, m in aggregate["models"].items():
         active = m["active_inputs"]
-        read = ", ".join(w for w, a in zip(WRENCH, active, strict=True) if a) if active else "all"
+        read = (", ".join(w for w, a in zip(WRENCH_LABELS, active, strict=True) if a)
+                if active else "all")
         h = m["held_out"]
         out.append(f"| {name} | {read} | {h['sign_acc_x']:.3f}, {h['sign_acc_y']:.3f} | "
                    f"{1e3 * h['rmse_x']:.2f}, {1e3 * h['rmse_y']:.2f} |")
@@ -300,7 +301,8 @@ def _inputs_section(inputs: dict[str, Any]) -> list[str]:
            "(– : left out, its training spread is below the floor). Then the held-out metrics "
            "with each read component removed (held at its training mean, hyper-parameters "
            "searched again).", "",
-           "| | " + " | ".join(f"{w} [{u}]" for w, u in zip(WRENCH, unit, strict=True)) + " |",
+           "| | " + " | ".join(f"{w} [{u}]"
+                              for w, u in zip(WRENCH_LABELS, unit, strict=True)) + " |",
            "|---|" + "---|" * 6,
            "| training std | " + " | ".join(f"{v:.2g}" for v in inputs["std"]) + " |"]
     # In the fit's order, not the dict's: sensor_robustness.json is written with sorted keys.
