@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from learners.evaluation.evaluate import wilson_interval
-from learners.reporting.results_readme import grasp_claim, render
+from learners.reporting.results_readme import grasp_claim, render, variants_section
 
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 
@@ -42,6 +42,20 @@ def test_the_grasp_claim_sentence_follows_the_numbers() -> None:
     assert "grasp-shift" not in older
     assert "on grasp-offset the claim does not hold" in older
     assert "Even a grasp error re-drawn every episode is tolerated" in older
+
+
+def test_a_table_kept_from_before_a_physics_change_says_so_above_its_numbers() -> None:
+    """A variants.json marked `stale` (kept until its rerun) is flagged before the table; a
+    regenerated one, which `pih variants` writes without the key, is not."""
+    table = {"episodes": 200, "slow_episodes": 200, "cells": {"nominal": _row(200, 200, 190)},
+             "support": {}}
+    fresh = variants_section(table)
+    assert not any("Not yet regenerated" in line for line in fresh)
+    kept = variants_section({**table, "stale": "computed at commit abc1234"})
+    flag = next(i for i, line in enumerate(kept) if "Not yet regenerated" in line)
+    assert "computed at commit abc1234" in kept[flag]
+    assert flag < next(i for i, line in enumerate(kept) if line.startswith("| variant |"))
+    assert kept[:flag] + kept[flag + 2:] == fresh  # the flag and its blank line, nothing else
 
 
 def test_sample_efficiency_pools_seeds_and_finds_the_size_that_suffices() -> None:

@@ -303,6 +303,8 @@ def variants_section(table: dict[str, Any]) -> list[str]:
              "the variant) | best GP, randomized-trained | spiral |" + (" oracle |" if oracle
                                                                         else ""),
              "|---|---|---|---|---|---|" + ("---|" if oracle else "")]
+    if table.get("stale"):  # a table kept from before a physics change, until its rerun
+        lines[4:4] = [f"**Not yet regenerated:** {table['stale']}", ""]
     for variant, row in cells.items():
         gp = [f"{_pct(s)} ({name})" if name else "–"
               for name, s in (_best(row, t) for t in TRAINED)]
