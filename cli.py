@@ -339,6 +339,11 @@ def fit_filter_command(
         "runs/contact_filter.json"),
     probes: Annotated[int, typer.Option(min=20, help="Training probes.")] = 1200,
     seed: Annotated[int, typer.Option(help="Seed of the probes.")] = 0,
+    grasp_spread: Annotated[bool, typer.Option(
+        help="Let a flat contact's support spread grow with the hypothesis' grasp offset, per "
+             "wrist, where the probes support it (BIC). Off by default until the table is run "
+             "with it; on a 100-episode development set it lifts soft-wrist and costs the "
+             "randomized row (results/CONTACT_FILTER.md).")] = False,
     config: ConfigOption = None,
     set_: SetOption = None,
 ) -> None:
@@ -352,7 +357,7 @@ def fit_filter_command(
 
     resolved = _config(config, set_)
     typer.echo(f"collecting {probes} probes under the randomized variation ...")
-    model, _ = fit_filter(resolved, probes, seed)
+    model, _ = fit_filter(resolved, probes, seed, grasp_spread=grasp_spread)
     out.parent.mkdir(parents=True, exist_ok=True)
     model.save(out)
     fitted = {k: v for k, v in model.to_dict().items() if not k.startswith(("lever", "geom"))}

@@ -37,7 +37,11 @@ from learners.policies.contact_filter import (
     contact_model,
     support_sensor_std_m,
 )
-from learners.policies.contact_filter.measurement import direction_log_density, fit_support_spread
+from learners.policies.contact_filter.measurement import (
+    direction_log_density,
+    fit_grasp_spread,
+    fit_support_spread,
+)
 from peg_env.config import build_config
 from peg_env.env import PegInHoleEnv
 
@@ -193,6 +197,59 @@ def test_the_direction_term_reads_the_models_own_error_under_sensor_noise() -> N
     off = direction_log_density(np.array([0.002 * np.cos(0.1), 0.002 * np.sin(0.1)]), one,
                                 0.0, 300.0, 0.0)[0]
     assert at - off == pytest.approx(300.0 * (1 - np.cos(0.1)), rel=1e-9)
+
+
+def test_the_fit_finds_how_a_flat_contacts_spread_grows_with_the_grasp_offset() -> None:
+    """Flat-contact residuals drawn with per-axis σ = hypot(0.2 mm, c g) plus the FT 300's
+    0.37 mm, c = 0.1 on the stiff wrist and 0.6 on the soft one, g uniform over 0-4 mm: the
+    fit recovers σ0 within 15 % and each c within 0.1 on 4,000 draws per wrist; with no
+    growth on 90 stiff probes, the stiff share stays exactly 0 (BIC)."""
+    rng = np.random.default_rng(2)
+    n = 4000
+    grasp = rng.uniform(0.0, 4e-3, 2 * n)
+    soft = np.arange(2 * n) >= n
+    sensor = np.full(2 * n, 0.37e-3)
+    per_axis = np.hypot(np.hypot(0.2e-3, np.where(soft, 0.6, 0.1) * grasp), sensor)
+    error = np.hypot(*(rng.normal(size=(2, 2 * n)) * per_axis))
+    sigma0, (stiff_share, soft_share) = fit_grasp_spread(error, grasp, soft, sensor, 0.01, 0.02)
+    assert sigma0 == pytest.approx(0.2e-3, rel=0.15)
+    assert stiff_share == pytest.approx(0.1, abs=0.1)
+    assert soft_share == pytest.approx(0.6, abs=0.1)
+    # no growth on the stiff wrist, 90 probes of it (the recipe's count): BIC keeps its share 0
+    few = np.r_[np.arange(90), np.arange(n, 2 * n)]
+    flat_stiff = np.where(soft, per_axis, np.hypot(0.2e-3, sensor))
+    error = np.hypot(*(rng.normal(size=(2, 2 * n)) * flat_stiff))
+    _, (stiff_share, soft_share) = fit_grasp_spread(error[few], grasp[few], soft[few],
+                                                    sensor[few], 0.01, 0.02)
+    assert stiff_share == 0.0 and soft_share == pytest.approx(0.6, abs=0.1)
+
+
+def test_a_model_without_the_grasp_share_reads_flat_contacts_as_it_was_fitted() -> None:
+    """A model file from before fit 3 (no `flat_grasp_spread_`): a flat contact's support
+    spread is the fitted flat one whatever the hypothesis' grasp offset, bit for bit; with the
+    share, a soft wrist's spread at a 3 mm offset is hypot(σ_flat, 3 mm c) plus the sensor's."""
+    config = build_config(mode="hover", observe_pose=True)
+    fitted = ContactFilterModel.load(MODEL)
+    values = {k: v for k, v in fitted.to_dict().items() if k != "flat_grasp_spread_"}
+    old = ContactFilterModel.from_dict(values)
+    grasp, soft, flat = np.array([0.0, 3e-3, 3e-3]), np.array([0.0, 0.0, 1.0]), np.ones(3)
+    before = np.hypot(old.flat_support_std_m_, support_sensor_std_m(config, 5.0))
+    assert np.all(old.support_std_m(config, 5.0, flat, grasp, soft) == before)
+    new = ContactFilterModel.from_dict({**values, "flat_grasp_spread_": [0.2, 0.55]})
+    spread = new.support_std_m(config, 5.0, flat, grasp, soft)
+    sensor = support_sensor_std_m(config, 5.0)
+    expected = [np.hypot(new.flat_support_std_m_, sensor),
+                np.hypot(np.hypot(new.flat_support_std_m_, 0.6e-3), sensor),
+                np.hypot(np.hypot(new.flat_support_std_m_, 1.65e-3), sensor)]
+    np.testing.assert_allclose(spread, expected, rtol=1e-12)
+
+
+def test_the_grasp_share_is_off_by_default() -> None:
+    """`grasp_spread` is off by default, and the committed fit (fit 2, `pih fit-filter`
+    without the option) loads with no share. (Refitting the recipe's 1,200 probes with the
+    option off reproduces that file key for key: checked once, 65 s, not run here.)"""
+    assert ContactFilterModel().grasp_spread is False
+    assert ContactFilterModel.load(MODEL).flat_grasp_spread_ == [0.0, 0.0]
 
 
 def _filter_at(truth: np.ndarray, n: int = 500) -> tuple[ContactFilter, Reading]:

@@ -26,7 +26,9 @@ from peg_env.atomic_io import write_text_atomic
 from peg_env.config import PegInHoleConfig
 
 # The fit's version, in the sweep's model file name (a new fit is a new evaluation): 2 takes
-# the training sensor's share out of the support's spreads (`support_sensor_std_m`).
+# the training sensor's share out of the support's spreads (`support_sensor_std_m`). The
+# `grasp_spread` option (a flat contact's spread growing with the grasp offset) is off by
+# default until the table is run with it; a model fitted with it records its shares.
 FIT_VERSION = 2
 SOFT_WRIST_NM_PER_RAD = 1000.0  # below this a wrist counts as soft (rotates under the moment)
 
@@ -84,7 +86,7 @@ def support_sensor_std_m(config: PegInHoleConfig, force_n: float | NDArray[np.fl
 
 
 def direction_log_density(measured: NDArray[np.float64], predicted: NDArray[np.float64],
-                           noise_m: float, kappa: float, outliers: float
+                           noise_m: float | NDArray[np.float64], kappa: float, outliers: float
                            ) -> NDArray[np.float64]:
     """Log density of the support's direction: von Mises about the predicted direction,
     mixed with uniform outliers. Its concentration combines the model's own direction error
@@ -123,20 +125,37 @@ class ContactFilterModel:
     def __init__(self, flat_slopes: tuple[float, ...] = (1e-5, 3e-5, 1e-4, 3e-4, 1e-3, 3e-3),
                  outlier_sigmas: float = 4.0, knots: int = 15,
                  kappas: tuple[float, ...] = (0.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0,
-                                               10000.0)) -> None:
+                                               10000.0), grasp_spread: bool = False) -> None:
         self.flat_slopes = flat_slopes
+        self.grasp_spread = grasp_spread
         self.kappas = kappas
         self.outlier_sigmas = outlier_sigmas
         self.knots = knots
 
     def support_std_m(self, config: PegInHoleConfig, force_n: float | NDArray[np.float64],
-                      flat: float | NDArray[np.float64] = 0.0) -> float | NDArray[np.float64]:
+                      flat: float | NDArray[np.float64] = 0.0,
+                      grasp_m: float | NDArray[np.float64] = 0.0,
+                      soft: float | NDArray[np.float64] = 0.0) -> float | NDArray[np.float64]:
         """The support's spread (m) under `config`'s sensor at `force_n`: the model's own
-        (`flat`: the share of the flat contact's, 0-1) with the sensor's added."""
-        own = flat * self.flat_support_std_m_ + (1 - flat) * self.support_std_m_
+        (`flat`: the share of the flat contact's, 0-1, whose spread grows with the grasp
+        offset `grasp_m` on the wrist `soft` is, `flat_grasp_std_m`) with the sensor's added."""
+        flat_own = np.hypot(self.flat_support_std_m_, self.flat_grasp_std_m(grasp_m, soft))
+        own = flat * flat_own + (1 - flat) * self.support_std_m_
         if not self.support_std_excludes_sensor_:
             return own
         return np.hypot(own, support_sensor_std_m(config, force_n))
+
+    def flat_grasp_std_m(self, grasp_m: float | NDArray[np.float64],
+                         soft: float | NDArray[np.float64]) -> float | NDArray[np.float64]:
+        """The flat contact's extra support spread (m) under a grasp offset of `grasp_m`: the
+        fitted share per metre of offset, of the stiff wrist's or (`soft` >= 0.5) the soft
+        one's. Why: a flat face's load split is statically indeterminate, and on a soft wrist
+        that turns under the moment the grasp offset moves it by a share of the offset that
+        the lever table does not hold (measured on the recipe: the residual grows to a median
+        2.5 mm at offsets of 2.5-5 mm; 0.5 mm on a stiff wrist)."""
+        share = np.where(np.asarray(soft) >= 0.5, self.flat_grasp_spread_[1],
+                         self.flat_grasp_spread_[0])
+        return share * np.asarray(grasp_m)
 
     def levers(self, geometry: Geometry) -> LeverTable:
         """The fitted flat-contact lever table."""
@@ -186,9 +205,19 @@ class ContactFilterModel:
         # offset changes it, tests/test_variants.py), so its support is read less sharply.
         error = np.hypot(*(measured - predicted).T)
         flat = prediction.slope[ok] == 0
-        self.flat_support_std_m_ = float(max(
-            fit_support_spread(error[flat], sensor[flat], self.outlier_sigmas, span)[0],
-            self.support_std_m_) if flat.sum() >= 10 else self.support_std_m_)
+        self.flat_grasp_spread_ = [0.0, 0.0]
+        if self.grasp_spread and flat.sum() >= 10:
+            grasp = np.hypot(*state[ok, 4:6].T)
+            # no flat spread below the edge contacts' (as without the option)
+            std, shares = fit_grasp_spread(error[flat], grasp[flat], soft[ok][flat] == 1,
+                                           sensor[flat], self.outlier_fraction_, span,
+                                           floor_m=self.support_std_m_)
+            self.flat_support_std_m_ = std
+            self.flat_grasp_spread_ = list(shares)
+        else:
+            self.flat_support_std_m_ = float(max(
+                fit_support_spread(error[flat], sensor[flat], self.outlier_sigmas, span)[0],
+                self.support_std_m_) if flat.sum() >= 10 else self.support_std_m_)
         self.support_std_excludes_sensor_ = True
         noise = np.array([support_noise_m(config, f) for f in data["wrench"][ok, 2]])
         scores = [(float(sum(direction_log_density(mi, pi[None], ni, kappa,
@@ -206,6 +235,7 @@ class ContactFilterModel:
             "height_offset_m_", "height_std_m_", "support_std_m_", "flat_support_std_m_",
             "outlier_fraction_", "flat_slope_", "direction_kappa_", "n_probes_")}
         out["support_std_excludes_sensor_"] = bool(self.support_std_excludes_sensor_)
+        out["flat_grasp_spread_"] = [float(v) for v in self.flat_grasp_spread_]
         out["geometry_m_"] = [float(v) for v in self.geometry_m_]
         out["lever_d_m_"] = [float(v) for v in self.lever_d_m_]
         out["lever_m_"] = self.lever_m_.tolist()
@@ -224,6 +254,9 @@ class ContactFilterModel:
         model.n_probes_ = int(values.get("n_probes_", 0))
         model.support_std_excludes_sensor_ = bool(values.get("support_std_excludes_sensor_",
                                                              False))
+        # fit 3's key; a model without it is used as it was fitted (no grasp share)
+        model.flat_grasp_spread_ = [float(v) for v in values.get("flat_grasp_spread_",
+                                                                 [0.0, 0.0])]
         model.geometry_m_ = [float(v) for v in values["geometry_m_"]]
         model.lever_d_m_ = np.asarray(values["lever_d_m_"], dtype=float)
         model.lever_m_ = np.asarray(values["lever_m_"], dtype=float)
@@ -247,6 +280,40 @@ def fit_support_spread(error: NDArray[np.float64], sensor: NDArray[np.float64],
     outliers = float(np.mean(error > outlier_sigmas * spread))
     loglik = float(np.sum(robust_log_density(error, spread, outliers, 2, span)))
     return sigma, outliers, loglik
+
+
+def fit_grasp_spread(error: NDArray[np.float64], grasp_m: NDArray[np.float64],
+                     soft: NDArray[np.bool_], sensor: NDArray[np.float64], outliers: float,
+                     span: float, floor_m: float = 2e-5,
+                     shares: NDArray[np.float64] | None = None
+                     ) -> tuple[float, tuple[float, float]]:
+    """The flat contacts' own support spread σ0 (m) and, per wrist (stiff, soft), the share c
+    by which it grows with the grasp offset g: σ = hypot(σ0, c g), with the sensor's share
+    added per probe. Maximum likelihood of the residual sizes (the filter's robust 2-D
+    density) on a grid, σ0 from `floor_m` to 2 mm and c from `shares` (default 0 to 1.5), with
+    BIC's penalty: a wrist's share stays 0 unless it raises the log-likelihood by more than
+    ½ ln n of that wrist's probes. Why: on the recipe the soft wrist's share gains 91 nats
+    (146 probes), the stiff one's 1.0 (90 probes), which is noise."""
+    shares = np.linspace(0.0, 1.5, 31) if shares is None else shares
+    best: tuple[float, float, tuple[float, float]] | None = None
+    for sigma0 in np.geomspace(floor_m, 2e-3, 41):
+        total, picked = 0.0, []
+        for wrist in (False, True):
+            rows = soft == wrist
+            if not rows.any():
+                picked.append(0.0)
+                continue
+            penalty = 0.5 * np.log(rows.sum())
+            scores = [float(np.sum(robust_log_density(
+                error[rows], np.hypot(np.hypot(sigma0, c * grasp_m[rows]), sensor[rows]),
+                outliers, 2, span))) - (penalty if c > 0 else 0.0) for c in shares]
+            k = int(np.argmax(scores))
+            total += scores[k]
+            picked.append(float(shares[k]))
+        if best is None or total > best[0]:
+            best = (total, float(sigma0), (picked[0], picked[1]))
+    assert best is not None
+    return best[1], best[2]
 
 
 def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:

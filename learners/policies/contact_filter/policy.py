@@ -21,12 +21,14 @@ def recipe_config(config: PegInHoleConfig | None = None) -> PegInHoleConfig:
     return at_cad_geometry(build_config("randomized"), config or PegInHoleConfig())
 
 
-def fit_filter(config: PegInHoleConfig | None = None, n_probes: int = 1200, seed: int = 0
+def fit_filter(config: PegInHoleConfig | None = None, n_probes: int = 1200, seed: int = 0,
+               grasp_spread: bool = False
                ) -> tuple[ContactFilterModel, dict[str, NDArray[np.float64]]]:
-    """The whole recipe: collect `n_probes` probes under `recipe_config(config)` and fit."""
+    """The whole recipe: collect `n_probes` probes under `recipe_config(config)` and fit
+    (`grasp_spread`: `ContactFilterModel`'s option)."""
     recipe = recipe_config(config)
     data = collect_sequences(recipe, n_probes, seed)
-    return ContactFilterModel().fit(data, recipe), data
+    return ContactFilterModel(grasp_spread=grasp_spread).fit(data, recipe), data
 
 
 class ContactFilterPolicy:
