@@ -120,7 +120,11 @@ class ContactFilterModel:
     The support's spreads are the contact model's own error: the training sensor's share
     (`support_sensor_std_m`) is taken out in the fit, and the filter adds back the share of
     the sensor it runs with (`support_std_excludes_sensor_`; a model fitted before that
-    distinction holds the total spread, and is used as it was)."""
+    distinction holds the total spread, and is used as it was).
+
+    `grasp_spread` (off by default): also fit how a flat contact's support spread grows with
+    the grasp offset, per wrist (`fit_grasp_spread`, `flat_grasp_spread_`); off, the shares
+    are 0 and the fit is fit 2's."""
 
     def __init__(self, flat_slopes: tuple[float, ...] = (1e-5, 3e-5, 1e-4, 3e-4, 1e-3, 3e-3),
                  outlier_sigmas: float = 4.0, knots: int = 15,
