@@ -225,18 +225,20 @@ def test_the_fit_finds_how_a_flat_contacts_spread_grows_with_the_grasp_offset() 
 
 
 def test_a_model_without_the_grasp_share_reads_flat_contacts_as_it_was_fitted() -> None:
-    """A model file from before fit 3 (no `flat_grasp_spread_`): a flat contact's support
-    spread is the fitted flat one whatever the hypothesis' grasp offset, bit for bit; with the
-    share, a soft wrist's spread at a 3 mm offset is hypot(σ_flat, 3 mm c) plus the sensor's."""
+    """A model file from before the grasp_spread option (no `flat_grasp_spread_`): a flat
+    contact's support spread is the fitted flat one whatever the hypothesis' grasp offset, bit
+    for bit; with the share, a soft wrist's spread at a 3 mm offset is hypot(σ_flat, 3 mm c)
+    plus the sensor's."""
     config = build_config(mode="hover", observe_pose=True)
     fitted = ContactFilterModel.load(MODEL)
     values = {k: v for k, v in fitted.to_dict().items() if k != "flat_grasp_spread_"}
     old = ContactFilterModel.from_dict(values)
     grasp, soft, flat = np.array([0.0, 3e-3, 3e-3]), np.array([0.0, 0.0, 1.0]), np.ones(3)
     before = np.hypot(old.flat_support_std_m_, support_sensor_std_m(config, 5.0))
-    assert np.all(old.support_std_m(config, 5.0, flat, grasp, soft) == before)
+    assert np.all(old.support_std_m(config, 5.0, flat, old.flat_grasp_std_m(grasp, soft))
+                  == before)
     new = ContactFilterModel.from_dict({**values, "flat_grasp_spread_": [0.2, 0.55]})
-    spread = new.support_std_m(config, 5.0, flat, grasp, soft)
+    spread = new.support_std_m(config, 5.0, flat, new.flat_grasp_std_m(grasp, soft))
     sensor = support_sensor_std_m(config, 5.0)
     expected = [np.hypot(new.flat_support_std_m_, sensor),
                 np.hypot(np.hypot(new.flat_support_std_m_, 0.6e-3), sensor),

@@ -299,12 +299,12 @@ def variants_section(table: dict[str, Any]) -> list[str]:
              "Best GP policy by training data, success with Wilson 95 % interval"
              + ("; the oracle knows where the peg tip is (a ceiling, not a method)" if oracle
                 else "") + ":", "",
+             # a table kept from before a physics change, until its rerun, says so
+             *([f"**Not yet regenerated:** {table['stale']}", ""] if table.get("stale") else []),
              "| variant | analytic | best GP, nominal-trained | best GP, matched (trained on "
              "the variant) | best GP, randomized-trained | spiral |" + (" oracle |" if oracle
                                                                         else ""),
              "|---|---|---|---|---|---|" + ("---|" if oracle else "")]
-    if table.get("stale"):  # a table kept from before a physics change, until its rerun
-        lines[4:4] = [f"**Not yet regenerated:** {table['stale']}", ""]
     for variant, row in cells.items():
         gp = [f"{_pct(s)} ({name})" if name else "–"
               for name, s in (_best(row, t) for t in TRAINED)]

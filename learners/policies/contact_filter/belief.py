@@ -174,14 +174,14 @@ class ContactFilter:
         support = tip_shift(x[:, 6:8], x[:, 4:6], length) + p.support(m.flat_slope_)
         err = np.hypot(*(r.support - support).T)
         beta = np.exp(-p.slope / max(m.flat_slope_, 1e-12))
-        grasp = np.hypot(x[:, 6], x[:, 7])
-        sigma = self.spread * m.support_std_m(self.config, r.force_n, beta, grasp, x[:, 8])
+        # a flat contact's extra spread under the hypothesis' grasp offset (0 without the option)
+        flat_grasp = m.flat_grasp_std_m(np.hypot(x[:, 6], x[:, 7]), x[:, 8])
+        sigma = self.spread * m.support_std_m(self.config, r.force_n, beta, flat_grasp)
         out += np.where(contact, robust_log_density(err, sigma, m.outlier_fraction_, 2, span),
                         np.log(m.outlier_fraction_ / span ** 2))
         if m.direction_kappa_ > 0:
             # the direction's noise: the sensor's, and a flat contact's grasp-offset share
-            noise = np.hypot(support_noise_m(self.config, r.force_n),
-                             beta * m.flat_grasp_std_m(grasp, x[:, 8]))
+            noise = np.hypot(support_noise_m(self.config, r.force_n), beta * flat_grasp)
             out += np.where(contact, direction_log_density(
                 r.support, support, noise, m.direction_kappa_, m.outlier_fraction_), 0.0)
         return out

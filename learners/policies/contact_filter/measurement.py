@@ -138,12 +138,12 @@ class ContactFilterModel:
 
     def support_std_m(self, config: PegInHoleConfig, force_n: float | NDArray[np.float64],
                       flat: float | NDArray[np.float64] = 0.0,
-                      grasp_m: float | NDArray[np.float64] = 0.0,
-                      soft: float | NDArray[np.float64] = 0.0) -> float | NDArray[np.float64]:
+                      flat_grasp_m: float | NDArray[np.float64] = 0.0
+                      ) -> float | NDArray[np.float64]:
         """The support's spread (m) under `config`'s sensor at `force_n`: the model's own
-        (`flat`: the share of the flat contact's, 0-1, whose spread grows with the grasp
-        offset `grasp_m` on the wrist `soft` is, `flat_grasp_std_m`) with the sensor's added."""
-        flat_own = np.hypot(self.flat_support_std_m_, self.flat_grasp_std_m(grasp_m, soft))
+        (`flat`: the share of the flat contact's, 0-1, widened by `flat_grasp_m`, the
+        hypothesis' `flat_grasp_std_m`) with the sensor's added."""
+        flat_own = np.hypot(self.flat_support_std_m_, flat_grasp_m)
         own = flat * flat_own + (1 - flat) * self.support_std_m_
         if not self.support_std_excludes_sensor_:
             return own
@@ -209,19 +209,20 @@ class ContactFilterModel:
         # offset changes it, tests/test_variants.py), so its support is read less sharply.
         error = np.hypot(*(measured - predicted).T)
         flat = prediction.slope[ok] == 0
+        self.flat_support_std_m_ = self.support_std_m_
         self.flat_grasp_spread_ = [0.0, 0.0]
-        if self.grasp_spread and flat.sum() >= 10:
+        # no flat spread below the edge contacts', with or without the option
+        if flat.sum() >= 10 and self.grasp_spread:
             grasp = np.hypot(*state[ok, 4:6].T)
-            # no flat spread below the edge contacts' (as without the option)
             std, shares = fit_grasp_spread(error[flat], grasp[flat], soft[ok][flat] == 1,
                                            sensor[flat], self.outlier_fraction_, span,
                                            floor_m=self.support_std_m_)
             self.flat_support_std_m_ = std
             self.flat_grasp_spread_ = list(shares)
-        else:
+        elif flat.sum() >= 10:
             self.flat_support_std_m_ = float(max(
                 fit_support_spread(error[flat], sensor[flat], self.outlier_sigmas, span)[0],
-                self.support_std_m_) if flat.sum() >= 10 else self.support_std_m_)
+                self.support_std_m_))
         self.support_std_excludes_sensor_ = True
         noise = np.array([support_noise_m(config, f) for f in data["wrench"][ok, 2]])
         scores = [(float(sum(direction_log_density(mi, pi[None], ni, kappa,
@@ -258,7 +259,7 @@ class ContactFilterModel:
         model.n_probes_ = int(values.get("n_probes_", 0))
         model.support_std_excludes_sensor_ = bool(values.get("support_std_excludes_sensor_",
                                                              False))
-        # fit 3's key; a model without it is used as it was fitted (no grasp share)
+        # the grasp_spread option's key; a model without it is used as fitted (no share)
         model.flat_grasp_spread_ = [float(v) for v in values.get("flat_grasp_spread_",
                                                                  [0.0, 0.0])]
         model.geometry_m_ = [float(v) for v in values["geometry_m_"]]
