@@ -199,6 +199,44 @@ def test_the_direction_term_reads_the_models_own_error_under_sensor_noise() -> N
     assert at - off == pytest.approx(300.0 * (1 - np.cos(0.1)), rel=1e-9)
 
 
+def test_a_clear_reading_gives_its_direction_at_its_own_precision() -> None:
+    """`measured_size`: a clean 0.08 mm support (a soft wrist 8 mm off the hole, measured)
+    read against a hypothesis that predicts the right direction but a size of 1 µm (the lever
+    floor) has the concentration of an 0.08 mm support less the noise's share: through 5 µm
+    of noise, k = 1/(1/κ + σ²/(|m|² - 2σ²)); without the option the 1 µm prediction reads
+    almost nothing. A hypothesis predicting no support reads no direction either way."""
+    kappa, noise = 1000.0, 5e-6
+    measured = np.array([8e-5, 0.0])
+    turn = 0.2
+    tiny = np.array([[1e-6 * np.cos(turn), 1e-6 * np.sin(turn)]])
+    size = np.sqrt(8e-5 ** 2 - 2 * noise ** 2)
+    k = 1.0 / (1.0 / kappa + noise ** 2 / size ** 2)
+    aligned = np.array([[1e-6, 0.0]])
+    gap = (direction_log_density(measured, aligned, noise, kappa, 0.0, True)[0]
+           - direction_log_density(measured, tiny, noise, kappa, 0.0, True)[0])
+    assert gap == pytest.approx(k * (1 - np.cos(turn)), rel=1e-9)
+    old = (direction_log_density(measured, aligned, noise, kappa, 0.0)[0]
+           - direction_log_density(measured, tiny, noise, kappa, 0.0)[0])
+    assert abs(old) < 0.01 * gap
+    none = np.zeros((1, 2))
+    assert direction_log_density(measured, none, noise, kappa, 0.0, True)[0] == (
+        pytest.approx(-np.log(2 * np.pi)))
+
+
+def test_the_lever_floor_acts_only_while_the_hole_is_under_the_face() -> None:
+    """`LeverTable(floor_m=...)` lifts a fitted 0 to the floor for d < R + R_h and leaves
+    every other value, and the table without a floor, as fitted."""
+    model = ContactFilterModel.load(MODEL)
+    geometry = Geometry.from_config(build_config())
+    plain, floored = model.levers(geometry), model.levers(geometry, 1e-6)
+    d = np.linspace(0.0005, 0.03, 400)
+    a, b = plain(d), floored(d)
+    reach = geometry.peg_radius_m + geometry.hole_radius_m
+    np.testing.assert_array_equal(b[d >= reach], a[d >= reach])
+    assert np.all(b[d < reach] == np.maximum(a[d < reach], 1e-6))
+    assert np.any(a[d < reach] == 0.0)  # the fitted table has zeros the floor lifts
+
+
 def test_the_fit_finds_how_a_flat_contacts_spread_grows_with_the_grasp_offset() -> None:
     """Flat-contact residuals drawn with per-axis σ = hypot(0.2 mm, c g) plus the FT 300's
     0.37 mm, c = 0.1 on the stiff wrist and 0.6 on the soft one, g uniform over 0-4 mm: the

@@ -64,7 +64,10 @@ class LeverTable:
 
     def __init__(self, peg_radius_m: float, hole_radius_m: float, points: int = 300,
                  d: NDArray[np.float64] | None = None,
-                 lever: NDArray[np.float64] | None = None) -> None:
+                 lever: NDArray[np.float64] | None = None, floor_m: float = 0.0) -> None:
+        # the least lever while the hole's edge is under the face (d < R + R_h): it keeps the
+        # support's direction (along the offset) defined where the fitted size is 0
+        self.floor_m = floor_m
         if d is not None and lever is not None:
             self.d, self.lever = np.asarray(d, dtype=float), np.atleast_2d(lever)
             return
@@ -78,9 +81,16 @@ class LeverTable:
         row = self.lever[0]
         stiff = np.interp(d, self.d, row, left=row[0], right=0.0)
         if soft is None or len(self.lever) == 1:
-            return stiff
+            return self._floored(d, stiff)
         row = self.lever[1]
-        return np.where(soft > 0.5, np.interp(d, self.d, row, left=row[0], right=0.0), stiff)
+        return self._floored(d, np.where(
+            soft > 0.5, np.interp(d, self.d, row, left=row[0], right=0.0), stiff))
+
+    def _floored(self, d: NDArray[np.float64], lever: NDArray[np.float64]
+                 ) -> NDArray[np.float64]:
+        if self.floor_m <= 0:
+            return lever
+        return np.where(d < self.d[-1], np.maximum(lever, self.floor_m), lever)
 
 
 def contact_model(u: NDArray[np.float64], hole_tilt: NDArray[np.float64],

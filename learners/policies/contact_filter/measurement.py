@@ -86,19 +86,30 @@ def support_sensor_std_m(config: PegInHoleConfig, force_n: float | NDArray[np.fl
 
 
 def direction_log_density(measured: NDArray[np.float64], predicted: NDArray[np.float64],
-                           noise_m: float | NDArray[np.float64], kappa: float, outliers: float
-                           ) -> NDArray[np.float64]:
+                           noise_m: float | NDArray[np.float64], kappa: float, outliers: float,
+                           measured_size: bool = False) -> NDArray[np.float64]:
     """Log density of the support's direction: von Mises about the predicted direction,
     mixed with uniform outliers. Its concentration combines the model's own direction error
     (1/κ, in rad²) with the angle the sensor's noise turns a support of the predicted size
     by (noise²/size²): k = 1/(1/κ + noise²/size²). Why: a tiny support point still points the
     right way on a clean sensor (a soft wrist resting 8 mm off the hole reads 0.07 mm, toward
     the offset), while under a noisy one (the FT 300: 0.37 mm at 5 N) a 1 mm support's
-    direction is worth k ≈ 7 whatever κ is, so κ is fitted as the model's own."""
+    direction is worth k ≈ 7 whatever κ is, so κ is fitted as the model's own.
+
+    `measured_size`: the noise's angle is taken from the larger of the predicted size and the
+    measured one less the noise's share (E|m|² = s² + 2 noise²), and a hypothesis predicting
+    no support at all reads no direction. Why: the angle noise turns a reading by depends on
+    the support's true size, which a clear reading shows; the fitted flat-contact lever is 0
+    where a soft wrist's support is 0.03-0.09 mm (8-10 mm off the hole, measured on a clean
+    sensor; the recipe's sensor scatters it by 0.37 mm), so its clean direction was unread."""
     size_p = np.hypot(predicted[:, 0], predicted[:, 1])
     size_m = np.hypot(*np.atleast_2d(measured).T)
     cos = (predicted @ np.atleast_2d(measured).T)[:, 0] / np.maximum(size_m * size_p, 1e-15)
-    k = (1.0 / (1.0 / kappa + noise_m ** 2 / np.maximum(size_p, 1e-12) ** 2) if kappa > 0
+    size = size_p
+    if measured_size:
+        unbiased = np.sqrt(np.maximum(size_m ** 2 - 2.0 * np.asarray(noise_m) ** 2, 0.0))
+        size = np.where(size_p > 1e-9, np.maximum(size_p, unbiased), 0.0)
+    k = (1.0 / (1.0 / kappa + noise_m ** 2 / np.maximum(size, 1e-12) ** 2) if kappa > 0
          else np.zeros_like(size_p))
     # exp(k (cos - 1)) / (2π I0(k) e^-k): I0(k) e^-k ~ 1/sqrt(2π k) for large k
     scaled_i0 = np.where(k < 50, np.i0(np.minimum(k, 50)) * np.exp(-np.minimum(k, 50)),
@@ -161,10 +172,10 @@ class ContactFilterModel:
                          self.flat_grasp_spread_[0])
         return share * np.asarray(grasp_m)
 
-    def levers(self, geometry: Geometry) -> LeverTable:
-        """The fitted flat-contact lever table."""
+    def levers(self, geometry: Geometry, floor_m: float = 0.0) -> LeverTable:
+        """The fitted flat-contact lever table (`floor_m`: `LeverTable`'s)."""
         return LeverTable(geometry.peg_radius_m, geometry.hole_radius_m, d=self.lever_d_m_,
-                          lever=self.lever_m_)
+                          lever=self.lever_m_, floor_m=floor_m)
 
     def fit(self, data: dict[str, NDArray[Any]], config: PegInHoleConfig) -> ContactFilterModel:
         geometry = Geometry.from_config(config)
