@@ -38,6 +38,7 @@ from learners.policies.contact_filter import (
     support_sensor_std_m,
 )
 from learners.policies.contact_filter.measurement import (
+    LEVER_FLOOR_M,
     direction_log_density,
     fit_grasp_spread,
     fit_support_spread,
@@ -224,17 +225,34 @@ def test_a_clear_reading_gives_its_direction_at_its_own_precision() -> None:
 
 
 def test_the_lever_floor_acts_only_while_the_hole_is_under_the_face() -> None:
-    """`LeverTable(floor_m=...)` lifts a fitted 0 to the floor for d < R + R_h and leaves
-    every other value, and the table without a floor, as fitted."""
+    """Fit 3's lever table lifts a fitted 0 to `LEVER_FLOOR_M` for d < R + R_h and leaves
+    every other value as fitted; the same lever values read by fit 2's rule are not floored."""
     model = ContactFilterModel.load(MODEL)
     geometry = Geometry.from_config(build_config())
-    plain, floored = model.levers(geometry), model.levers(geometry, 1e-6)
+    assert model.direction_reads_measured_size_
+    floored = model.levers(geometry)
+    model.direction_reads_measured_size_ = False
+    plain = model.levers(geometry)
     d = np.linspace(0.0005, 0.03, 400)
     a, b = plain(d), floored(d)
     reach = geometry.peg_radius_m + geometry.hole_radius_m
     np.testing.assert_array_equal(b[d >= reach], a[d >= reach])
-    assert np.all(b[d < reach] == np.maximum(a[d < reach], 1e-6))
+    assert np.all(b[d < reach] == np.maximum(a[d < reach], LEVER_FLOOR_M))
     assert np.any(a[d < reach] == 0.0)  # the fitted table has zeros the floor lifts
+
+
+def test_a_fit_2_file_reads_directions_as_it_was_fitted() -> None:
+    """A model file without fit 3's key (every fit-2 file) loads with the rule off, so it
+    evaluates as it did; a fit-3 file keeps the key through a save and load."""
+    values = ContactFilterModel.load(MODEL).to_dict()
+    assert values["direction_reads_measured_size_"] is True
+    assert ContactFilterModel.from_dict(values).direction_reads_measured_size_
+    del values["direction_reads_measured_size_"]
+    old = ContactFilterModel.from_dict(values)
+    assert not old.direction_reads_measured_size_ and "direction_reads_measured_size_" not in (
+        old.to_dict())
+    assert ContactFilterModel().reading_direction and not ContactFilterModel(
+        reading_direction=False).direction_reads_measured_size_
 
 
 def test_the_fit_finds_how_a_flat_contacts_spread_grows_with_the_grasp_offset() -> None:
@@ -285,7 +303,7 @@ def test_a_model_without_the_grasp_share_reads_flat_contacts_as_it_was_fitted() 
 
 
 def test_the_grasp_share_is_off_by_default() -> None:
-    """`grasp_spread` is off by default, and the committed fit (fit 2, `pih fit-filter`
+    """`grasp_spread` is off by default, and the committed fit (fit 3, `pih fit-filter`
     without the option) loads with no share. (Refitting the recipe's 1,200 probes with the
     option off reproduces that file key for key: checked once, 65 s, not run here.)"""
     assert ContactFilterModel().grasp_spread is False

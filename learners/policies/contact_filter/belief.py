@@ -13,7 +13,6 @@ from learners.policies.contact_filter.geometry import Geometry, contact_model, t
 from learners.policies.contact_filter.measurement import (
     ContactFilterModel,
     Reading,
-    direction_log_density,
     robust_log_density,
     support_noise_m,
 )
@@ -36,7 +35,6 @@ RING_STEPS_M = (0.003, 0.006)  # the lengths of the candidate steps around the t
 # Why: with a narrow one the move to the hole inserts, and a step that promises a split of the
 # nuisances only spends probes); never within REPEAT_GAP_M of an earlier probe.
 WIDE_POSTERIOR_M, REPEAT_GAP_M = 0.002, 0.0005
-LEVER_FLOOR_M = 1e-6  # the flat lever's floor under `reading_direction` (m): a direction only
 ESS_FRACTION = 0.3  # tempering steps and resampling keep this share of effective particles
 
 
@@ -127,15 +125,11 @@ class ContactFilter:
     def __init__(self, model: ContactFilterModel, config: PegInHoleConfig, prior: Prior,
                  n_particles: int, rng: np.random.Generator, use_pose: bool = True,
                  moves: int = 4, pool: int = 8, spread: float = 1.0, guard: bool = False,
-                 half_steps: bool = False, recheck: bool = False,
-                 reading_direction: bool = False) -> None:
+                 half_steps: bool = False, recheck: bool = False) -> None:
         self.model, self.config, self.prior = model, config, prior
         self.guard, self.half_steps = guard, half_steps
         geometry = self.geometry = Geometry.from_config(config)
-        # `reading_direction`: a flat contact's direction is read at the reading's own
-        # precision (`direction_log_density(measured_size=True)`, a 1 µm lever floor)
-        self.reading_direction = reading_direction
-        self.levers = model.levers(geometry, LEVER_FLOOR_M if reading_direction else 0.0)
+        self.levers = model.levers(geometry)
         self.rng, self.use_pose, self.moves, self.pool = rng, use_pose, moves, pool
         self.restarts, self.max_restarts = 0, 2 + int(recheck)
         self.recheck, self._restarting = recheck, False
@@ -187,9 +181,7 @@ class ContactFilter:
         if m.direction_kappa_ > 0:
             # the direction's noise: the sensor's, and a flat contact's grasp-offset share
             noise = np.hypot(support_noise_m(self.config, r.force_n), beta * flat_grasp)
-            out += np.where(contact, direction_log_density(
-                r.support, support, noise, m.direction_kappa_, m.outlier_fraction_,
-                self.reading_direction), 0.0)
+            out += np.where(contact, m.direction_loglik(r.support, support, noise), 0.0)
         return out
 
     def history_loglik(self, x: NDArray[np.float64], last_power: float = 1.0

@@ -26,10 +26,14 @@ from peg_env.atomic_io import write_text_atomic
 from peg_env.config import PegInHoleConfig
 
 # The fit's version, in the sweep's model file name (a new fit is a new evaluation): 2 takes
-# the training sensor's share out of the support's spreads (`support_sensor_std_m`). The
+# the training sensor's share out of the support's spreads (`support_sensor_std_m`); 3 reads a
+# flat contact's direction at the reading's own precision (`direction_log_density`'s
+# `measured_size`, with `LEVER_FLOOR_M`), and its model files say so
+# (`direction_reads_measured_size_`; a file without the key is read as fit 2 read it). The
 # `grasp_spread` option (a flat contact's spread growing with the grasp offset) is off by
 # default until the table is run with it; a model fitted with it records its shares.
-FIT_VERSION = 2
+FIT_VERSION = 3
+LEVER_FLOOR_M = 1e-6  # the flat lever's floor while the hole is under the face (fit 3; m)
 SOFT_WRIST_NM_PER_RAD = 1000.0  # below this a wrist counts as soft (rotates under the moment)
 
 
@@ -135,13 +139,23 @@ class ContactFilterModel:
 
     `grasp_spread` (off by default): also fit how a flat contact's support spread grows with
     the grasp offset, per wrist (`fit_grasp_spread`, `flat_grasp_spread_`); off, the shares
-    are 0 and the fit is fit 2's."""
+    are 0.
+
+    `reading_direction` (on by default, fit 3): the direction term, in the fit's choice of κ
+    and in the filter, reads a support's direction at the reading's own precision
+    (`direction_log_density(measured_size=True)`) and the flat lever never falls below
+    `LEVER_FLOOR_M` while the hole is under the face (`direction_reads_measured_size_`).
+    Off, the fit is fit 2's."""
 
     def __init__(self, flat_slopes: tuple[float, ...] = (1e-5, 3e-5, 1e-4, 3e-4, 1e-3, 3e-3),
                  outlier_sigmas: float = 4.0, knots: int = 15,
                  kappas: tuple[float, ...] = (0.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0,
-                                               10000.0), grasp_spread: bool = False) -> None:
+                                               10000.0), grasp_spread: bool = False,
+                 reading_direction: bool = True) -> None:
         self.flat_slopes = flat_slopes
+        self.reading_direction = reading_direction
+        # a loaded file without the key (fit 2) reads directions as it was fitted to
+        self.direction_reads_measured_size_ = reading_direction
         self.grasp_spread = grasp_spread
         self.kappas = kappas
         self.outlier_sigmas = outlier_sigmas
@@ -172,12 +186,21 @@ class ContactFilterModel:
                          self.flat_grasp_spread_[0])
         return share * np.asarray(grasp_m)
 
-    def levers(self, geometry: Geometry, floor_m: float = 0.0) -> LeverTable:
-        """The fitted flat-contact lever table (`floor_m`: `LeverTable`'s)."""
+    def levers(self, geometry: Geometry) -> LeverTable:
+        """The fitted flat-contact lever table (fit 3: floored at `LEVER_FLOOR_M`)."""
         return LeverTable(geometry.peg_radius_m, geometry.hole_radius_m, d=self.lever_d_m_,
-                          lever=self.lever_m_, floor_m=floor_m)
+                          lever=self.lever_m_, floor_m=LEVER_FLOOR_M
+                          if self.direction_reads_measured_size_ else 0.0)
+
+    def direction_loglik(self, measured: NDArray[np.float64], predicted: NDArray[np.float64],
+                         noise_m: float | NDArray[np.float64]) -> NDArray[np.float64]:
+        """`direction_log_density` under this model's κ, outliers and direction rule."""
+        return direction_log_density(measured, predicted, noise_m, self.direction_kappa_,
+                                     self.outlier_fraction_,
+                                     self.direction_reads_measured_size_)
 
     def fit(self, data: dict[str, NDArray[Any]], config: PegInHoleConfig) -> ContactFilterModel:
+        self.direction_reads_measured_size_ = self.reading_direction
         geometry = Geometry.from_config(config)
         state = variant_state(data["variant"])
         pose = data["pose"]
@@ -237,7 +260,8 @@ class ContactFilterModel:
         self.support_std_excludes_sensor_ = True
         noise = np.array([support_noise_m(config, f) for f in data["wrench"][ok, 2]])
         scores = [(float(sum(direction_log_density(mi, pi[None], ni, kappa,
-                                                     self.outlier_fraction_)[0]
+                                                     self.outlier_fraction_,
+                                                     self.reading_direction)[0]
                              for mi, pi, ni in zip(measured, predicted, noise, strict=True))),
                    kappa) for kappa in self.kappas]
         self.direction_kappa_ = max(scores)[1]
@@ -251,6 +275,8 @@ class ContactFilterModel:
             "height_offset_m_", "height_std_m_", "support_std_m_", "flat_support_std_m_",
             "outlier_fraction_", "flat_slope_", "direction_kappa_", "n_probes_")}
         out["support_std_excludes_sensor_"] = bool(self.support_std_excludes_sensor_)
+        if self.direction_reads_measured_size_:  # fit 3's rule; absent, a file reads as fit 2
+            out["direction_reads_measured_size_"] = True
         out["flat_grasp_spread_"] = [float(v) for v in self.flat_grasp_spread_]
         out["geometry_m_"] = [float(v) for v in self.geometry_m_]
         out["lever_d_m_"] = [float(v) for v in self.lever_d_m_]
@@ -270,6 +296,8 @@ class ContactFilterModel:
         model.n_probes_ = int(values.get("n_probes_", 0))
         model.support_std_excludes_sensor_ = bool(values.get("support_std_excludes_sensor_",
                                                              False))
+        model.direction_reads_measured_size_ = bool(values.get(
+            "direction_reads_measured_size_", False))
         # the grasp_spread option's key; a model without it is used as fitted (no share)
         model.flat_grasp_spread_ = [float(v) for v in values.get("flat_grasp_spread_",
                                                                  [0.0, 0.0])]

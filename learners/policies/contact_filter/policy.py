@@ -48,10 +48,9 @@ class ContactFilterPolicy:
                  n_particles: int = 4000, seed: int = 0, use_pose: bool = True,
                  use_history: bool = True, active: bool = True, moves: int = 4,
                  candidates: int = 40, prior_margin: float = 1.5, spread: float = 1.0,
-                 guard: bool = False, half_steps: bool = False, recheck: bool = False,
-                 reading_direction: bool = False) -> None:
+                 guard: bool = False, half_steps: bool = False, recheck: bool = False
+                 ) -> None:
         self.guard, self.half_steps, self.recheck = guard, half_steps, recheck
-        self.reading_direction = reading_direction
         self.model = model
         self.config = config
         self.n_particles = n_particles
@@ -82,7 +81,7 @@ class ContactFilterPolicy:
         return ContactFilter(self.model, self.config, self.prior, self.n_particles, self._rng,
                              self.use_pose, self.moves, spread=self.spread,
                              guard=self.guard, half_steps=self.half_steps,
-                             recheck=self.recheck, reading_direction=self.reading_direction)
+                             recheck=self.recheck)
 
     def act(self, obs: NDArray[np.float32], info: dict[str, Any]) -> NDArray[np.float64]:
         pose = np.asarray(obs[-POSE_SIZE:], dtype=float)
