@@ -342,8 +342,8 @@ def fit_filter_command(
     grasp_spread: Annotated[bool, typer.Option(
         help="Let a flat contact's support spread grow with the hypothesis' grasp offset, per "
              "wrist, where the probes support it (BIC). Off by default until the table is run "
-             "with it; on a 100-episode development set it lifts soft-wrist and costs the "
-             "randomized row (results/CONTACT_FILTER.md).")] = False,
+             "with it; on a 100-episode development set under fit 2 it lifted soft-wrist and "
+             "cost the randomized row (results/CONTACT_FILTER.md).")] = False,
     config: ConfigOption = None,
     set_: SetOption = None,
 ) -> None:

@@ -224,6 +224,28 @@ def test_a_clear_reading_gives_its_direction_at_its_own_precision() -> None:
         pytest.approx(-np.log(2 * np.pi)))
 
 
+@pytest.mark.parametrize("angle", [0.3, 2.0])
+def test_a_soft_wrist_points_its_small_support_along_the_offset(angle: float) -> None:
+    """Why fit 3 reads a flat contact's direction at the reading's precision: on a clean
+    sensor a soft wrist (20 N·m/rad) resting 8 mm off the hole, where the fitted soft lever
+    is 9 µm (0 from 8.1 mm), reads its support clearly along the offset (measured 0.080 /
+    0.094 mm along, 0.003 / 0.005 mm across at these two directions; bounds: > 0.04 mm,
+    across < 0.2 along)."""
+    env = PegInHoleEnv(config="soft-wrist", mode="hover")
+    unit = np.array([np.cos(angle), np.sin(angle)])
+    env.reset(seed=0, options={"offset": tuple(0.008 * unit)})
+    obs, *_ = env.step(np.zeros(2))
+    support = centre_of_pressure(np.asarray(obs[:6], dtype=float)[None], 0.05)[0]
+    along = float(support @ unit)
+    across = float(support[0] * unit[1] - support[1] * unit[0])
+    assert along > 4e-5 and abs(across) < 0.2 * along, (along, across)
+    model = ContactFilterModel.load(MODEL)
+    lever = model.levers(Geometry.from_config(build_config()))
+    # the fitted soft lever there is a tenth of it (9 µm): its size says little, its direction
+    # much
+    assert lever(np.array([0.008]), np.array([1.0]))[0] < 0.2 * along
+
+
 def test_the_lever_floor_acts_only_while_the_hole_is_under_the_face() -> None:
     """Fit 3's lever table lifts a fitted 0 to `LEVER_FLOOR_M` for d < R + R_h and leaves
     every other value as fitted; the same lever values read by fit 2's rule are not floored."""
