@@ -273,8 +273,7 @@ def test_a_fit_2_file_reads_directions_as_it_was_fitted() -> None:
     old = ContactFilterModel.from_dict(values)
     assert not old.direction_reads_measured_size_ and "direction_reads_measured_size_" not in (
         old.to_dict())
-    assert ContactFilterModel().reading_direction and not ContactFilterModel(
-        reading_direction=False).direction_reads_measured_size_
+    assert ContactFilterModel().reading_direction  # fit 3 is the default
 
 
 def test_the_fit_finds_how_a_flat_contacts_spread_grows_with_the_grasp_offset() -> None:

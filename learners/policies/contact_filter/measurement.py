@@ -154,8 +154,6 @@ class ContactFilterModel:
                  reading_direction: bool = True) -> None:
         self.flat_slopes = flat_slopes
         self.reading_direction = reading_direction
-        # a loaded file without the key (fit 2) reads directions as it was fitted to
-        self.direction_reads_measured_size_ = reading_direction
         self.grasp_spread = grasp_spread
         self.kappas = kappas
         self.outlier_sigmas = outlier_sigmas
