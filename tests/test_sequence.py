@@ -265,7 +265,7 @@ def test_the_lever_floor_acts_only_while_the_hole_is_under_the_face() -> None:
 
 def test_a_fit_2_file_reads_directions_as_it_was_fitted() -> None:
     """A model file without fit 3's key (every fit-2 file) loads with the rule off, so it
-    evaluates as it did; a fit-3 file keeps the key through a save and load."""
+    evaluates as it did; a fit-3 model keeps the key through to_dict and from_dict."""
     values = ContactFilterModel.load(MODEL).to_dict()
     assert values["direction_reads_measured_size_"] is True
     assert ContactFilterModel.from_dict(values).direction_reads_measured_size_
