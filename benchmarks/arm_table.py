@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -151,7 +152,7 @@ def write_table(results: Path, cells: dict[tuple[str, str], dict[str, Any]],
     lines = [f"# Table II on the Panda\n\nCommand: `{command}` (benchmarks/arm_table.py).\n",
              "Successes with the Wilson 95 % interval, mean peak force reported by the sensor, "
              "failures by reason, and the cell's wall time on this shared 2-core machine (one "
-             "process, nice 10).\n",
+             f"process, nice {os.nice(0)}).\n",
              "| row | known-location | peak N mean | failures | wall s | moving-hole | "
              "peak N mean | failures | wall s |", "|---|---|---|---|---|---|---|---|---|"]
     for label in ROWS:

@@ -217,8 +217,8 @@ def test_site_jacobian_agrees_with_mujoco() -> None:
 
 @needs_arm
 def test_capture_radius_and_penetration_as_for_the_wrist() -> None:
-    """Measured (1 mm clearance): capture radius 1066 µm along +x, 1031 µm along +y (the wrist:
-    1008 µm both), penetration at rest on the rim 140 nm (the wrist: 34 nm). The arm captures
+    """Measured (1 mm clearance): capture radius 1055 µm along +x, 1031 µm along +y (the wrist:
+    996 µm both), penetration at rest on the rim 140 nm (the wrist: 34 nm). The arm captures
     a little further: the impact slides it and its compliance tilts it (results/arm)."""
     from peg_env.diagnostics import capture_radius_m, resting_penetration_m
 
