@@ -67,21 +67,27 @@ def probe_rate(embodiment: str, probes: int, seed: int = 0) -> dict[str, float]:
     return out
 
 
-def wrench_grid(n: int, half_m: float = 0.008, hole_xy: tuple[float, float] = (0.0, 0.0)
-                ) -> dict[str, Any]:
+def wrench_grid(n: int, half_m: float = 0.008, hole_xy: tuple[float, float] = (0.0, 0.0),
+                friction: float | None = None) -> dict[str, Any]:
     """One probe per offset of an n×n grid over ±`half_m` on both embodiments: per cell the
-    wrenches and outcomes, and the differences relative to the wrist (Fz in %; the lateral
-    force and the moment as |Δ| / |F| and |Δ| / |M| of the wrist's, in %)."""
+    wrenches and outcomes, the differences relative to the wrist (Fz in %; the lateral
+    force and the moment as |Δ| / |F| and |Δ| / |M| of the wrist's, in %) and the arm's
+    converged tilt from its commanded (nominal) orientation, rad. `friction` (None: the
+    config's) sets both bodies' peg/hole friction: at 0 the friction-locked lateral force
+    vanishes and what remains is the tilt."""
     from peg_env.diagnostics import run_probe
 
     axis = np.linspace(-half_m, half_m, n)
     offsets = [(float(x), float(y)) for x in axis for y in axis]
-    envs = {e: PegInHoleEnv(mode="hover", embodiment=e) for e in ("cartesian", "panda")}
+    extra = {} if friction is None else {"friction": friction}
+    envs = {e: PegInHoleEnv(mode="hover", embodiment=e, **extra) for e in ("cartesian", "panda")}
+    arm = envs["panda"].physics
     cells = []
     for offset in offsets:
         res = {e: run_probe(env, offset, hole_xy=hole_xy) for e, env in envs.items()}
+        tilt = float(np.linalg.norm(arm.flange_pose()[3:] - arm.nominal_pose[3:]))
         c, p = res["cartesian"].wrench, res["panda"].wrench
-        cells.append({"offset_m": offset, "cartesian": c, "panda": p,
+        cells.append({"offset_m": offset, "cartesian": c, "panda": p, "arm_tilt_rad": tilt,
                       "inserted": (res["cartesian"].inserted, res["panda"].inserted),
                       "fz_pct": 100 * (p[2] - c[2]) / c[2] if abs(c[2]) > 0.5 else float("nan"),
                       "lateral_pct": 100 * np.linalg.norm(p[:2] - c[:2]) / np.linalg.norm(c[:3]),
@@ -148,6 +154,9 @@ def main() -> None:
     parser.add_argument("--probes", type=int, default=50)
     parser.add_argument("--grid", type=int, default=0, help="N: also compare wrenches, N×N")
     parser.add_argument("--figure", default="", help="PATH: also draw the workspace figure")
+    parser.add_argument("--friction", type=float, default=None,
+                        help="MU: the wrench grid at this peg/hole friction on both bodies "
+                             "(default: the config's 0.3)")
     args = parser.parse_args()
     if args.figure:
         for title, (lo, hi) in workspace_figure(args.figure).items():
@@ -161,16 +170,20 @@ def main() -> None:
                   + " | ".join(f"{v:+.3f}" for v in w[:3]) + " | "
                   + " | ".join(f"{v:+.4f}" for v in w[3:]) + f" | {row['peak_force_n']:.1f} |")
         print()
-        grid = wrench_grid(args.grid)
-        print(f"converged wrench, panda vs cartesian, {args.grid}x{args.grid} offsets ±8 mm; "
-              f"same outcome in {grid['same_outcome']}/{len(grid['cells'])}\n")
-        print("| offset mm | inserted c/p | Fz c | Fz p | Fz % | lateral % of F | moment % |")
-        print("|---|---|---|---|---|---|---|")
+    if args.grid:
+        grid = wrench_grid(args.grid, friction=args.friction)
+        mu = "the config's" if args.friction is None else f"{args.friction:g}"
+        print(f"converged wrench, panda vs cartesian, {args.grid}x{args.grid} offsets ±8 mm, "
+              f"friction {mu}; same outcome in {grid['same_outcome']}/{len(grid['cells'])}\n")
+        print("| offset mm | inserted c/p | Fz c | Fz p | Fz % | lateral % of F | moment % "
+              "| arm tilt mrad |")
+        print("|---|---|---|---|---|---|---|---|")
         for cell in grid["cells"]:
             x, y = (1e3 * v for v in cell["offset_m"])
             print(f"| {x:+.0f}, {y:+.0f} | {cell['inserted'][0]:d}/{cell['inserted'][1]:d} | "
                   f"{cell['cartesian'][2]:.3f} | {cell['panda'][2]:.3f} | {cell['fz_pct']:+.2f} | "
-                  f"{cell['lateral_pct']:.1f} | {cell['moment_pct']:.0f} |")
+                  f"{cell['lateral_pct']:.1f} | {cell['moment_pct']:.0f} | "
+                  f"{1e3 * cell['arm_tilt_rad']:.3f} |")
         print()
     rows = {e: probe_rate(e, args.probes) for e in ("cartesian", "panda")}
     print(f"{args.probes} probes each (reset + step, hover start, offsets U[-10, 10] mm)\n")
