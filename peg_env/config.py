@@ -504,12 +504,19 @@ CAD_GEOMETRY_KEYS = ("peg_radius_m", "radial_clearance_m", "peg_length_m", "peg_
                      "hole_depth_m", "chamfer_m", "ring_segments", "surface_outer_radius_m")
 
 
+# What carries the peg (issue 22): a recipe trains on the robot it will run on.
+EMBODIMENT_KEYS = ("embodiment", "arm_base_xyz_m")
+
+
 def at_cad_geometry(base: PegInHoleConfig, part: PegInHoleConfig) -> PegInHoleConfig:
-    """`base` with `part`'s CAD geometry (`CAD_GEOMETRY_KEYS`) and none of `part`'s errors:
-    how a recipe trains for a part it knows from its drawing (issue 20)."""
-    values = base.to_dict()
+    """`base` with `part`'s CAD geometry (`CAD_GEOMETRY_KEYS`) and robot (`EMBODIMENT_KEYS`)
+    and none of `part`'s errors: how a recipe trains for a part it knows from its drawing
+    (issue 20), on the arm or wrist that will insert it."""
+    values, part_values = base.to_dict(), part.to_dict()
     values["geometry"] = {**values["geometry"],
-                          **{k: part.to_dict()["geometry"][k] for k in CAD_GEOMETRY_KEYS}}
+                          **{k: part_values["geometry"][k] for k in CAD_GEOMETRY_KEYS}}
+    values["wrist"] = {**values["wrist"],
+                       **{k: part_values["wrist"][k] for k in EMBODIMENT_KEYS}}
     return build_config(values)
 
 

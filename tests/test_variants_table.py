@@ -120,6 +120,21 @@ def test_a_cad_training_takes_the_rows_geometry_and_not_its_errors() -> None:
     assert trainings["grasp-offset"].folder == trainings[None].folder  # its grasp is an error
 
 
+def test_a_cad_training_runs_on_the_rows_robot() -> None:
+    """A recipe at a row's CAD geometry also takes the row's embodiment: the contact filter
+    fitted for `--config panda` is fitted on the arm's probes, and the wrist's recipe is
+    unchanged (the arm's keys at their defaults)."""
+    from learners.policies.contact_filter.policy import recipe_config
+    from peg_env.config import build_config
+
+    base = build_config("randomized")
+    arm = recipe_config(build_config("panda", arm_base_xyz_m=(-0.45, 0.0, -0.1)))
+    assert arm.wrist.embodiment == "panda"
+    assert arm.wrist.arm_base_xyz_m == (-0.45, 0.0, -0.1)
+    assert arm.variation == base.variation
+    assert recipe_config(build_config()) == base
+
+
 def test_pih_variants_runs_end_to_end_with_the_filter_column(tmp_path) -> None:
     """The whole command at toy sizes: both sweeps on the engine, one row, every column
     (the contact filter's included), VARIANTS.md written; a rerun recomputes nothing."""
