@@ -350,8 +350,9 @@ def fit_filter_command(
     """Fit the contact-filter policy's measurement model (learners/policies/contact_filter/).
 
     Collects PROBES probes under the randomized preset's variation at the geometry of the
-    given config (radii, clearance, chamfer), with privileged labels, and fits the model's
-    constants. Use it with: pih evaluate --policy contact-filter --model OUT --config ...
+    given config (radii, clearance, chamfer) and on its robot (the wrist, or the arm of
+    --config panda), with privileged labels, and fits the model's constants. Use it with:
+    pih evaluate --policy contact-filter --model OUT --config ...
     """
     from learners.policies.contact_filter import fit_filter
 
