@@ -11,9 +11,10 @@ What would make these fail, and the measured margins (this machine, MuJoCo 3.x):
   probed, not stepped around; a re-check restart never lowers the best history likelihood.
 - end to end, a hole tilted a fixed 2° (toward 40°), the same 6 episodes for both: the contact
   filter inserts 6/6 (bound >= 5), the closed form reading one wrench (analytic) 2/6 (bound
-  <= 3). On 40 episodes of the table's list (results/CONTACT_FILTER.md): 37/40 against 4/40,
-  and 3/40 for the filter fed one wrench at a time. The filter's model is the committed fit
-  of the recipe (pih fit-filter, 1,200 probes), results/contact_filter/model_nominal.json.
+  <= 3). The rates at scale are the sweep's, not this test's: results/CONTACT_FILTER_TABLE.md
+  (the tilted preset, 200 episodes) and results/CONTACT_FILTER_ABLATION.md (one wrench at a
+  time). The filter's model is the committed fit of the recipe (pih fit-filter, 1,200
+  probes), results/contact_filter/model_nominal.json.
 """
 
 from __future__ import annotations
