@@ -41,6 +41,15 @@ def _overrides(pairs: list[str] | None) -> dict[str, Any]:
     return out
 
 
+def _shipped_spec(path: Path) -> Path:
+    """A relative spec path as given if it exists here, else the repository's own copy (the
+    `pih variants` defaults name `configs/sweeps/...`, which must work from any directory)."""
+    if path.is_absolute() or path.is_file():
+        return path
+    shipped = Path(__file__).resolve().parent / path
+    return shipped if shipped.is_file() else path
+
+
 def _config(config: Path | None, sets: list[str] | None) -> Any:
     from peg_env.config import ConfigError, build_config
 
@@ -554,6 +563,7 @@ def variants(
 
     if backend is not None and backend not in ("ray", "local"):
         raise typer.BadParameter(f"--backend must be ray or local, got {backend!r}")
+    spec, filter_spec = _shipped_spec(spec), _shipped_spec(filter_spec)
     for path in (spec, *([] if no_filter else [filter_spec])):
         if not path.is_file():
             raise typer.BadParameter(f"no such sweep spec: {path}")

@@ -3,6 +3,8 @@ tests/test_variants.py; a real end-to-end table is too slow for a unit test)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from learners.evaluation.evaluate import wilson_interval
 from learners.studies.variants import (
     column_names,
@@ -133,6 +135,19 @@ def test_a_cad_training_runs_on_the_rows_robot() -> None:
     assert arm.wrist.arm_base_xyz_m == (-0.45, 0.0, -0.1)
     assert arm.variation == base.variation
     assert recipe_config(build_config()) == base
+
+
+def test_pih_variants_finds_its_specs_from_any_directory(tmp_path, monkeypatch) -> None:
+    """The defaults name configs/sweeps/...: from another directory they resolve to the
+    repository's copies; a spec that exists nowhere is left as given, for the error."""
+    from cli import _shipped_spec
+
+    monkeypatch.chdir(tmp_path)
+    for name in ("variants.yaml", "contact-filter.yaml"):
+        assert _shipped_spec(Path("configs/sweeps") / name).is_file()
+    assert _shipped_spec(Path("configs/sweeps/nothere.yaml")) == Path("configs/sweeps/nothere.yaml")
+    (tmp_path / "mine.yaml").write_text("name: mine\n")
+    assert _shipped_spec(Path("mine.yaml")) == Path("mine.yaml")  # the user's own, as given
 
 
 def test_pih_variants_runs_end_to_end_with_the_filter_column(tmp_path) -> None:
