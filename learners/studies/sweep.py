@@ -380,8 +380,8 @@ def training_config(spec: SweepSpec, train: str | None, grid_set: Sequence[tuple
                     config: PegInHoleConfig) -> PegInHoleConfig:
     """The config a cell's model is trained under: the cell's own (`matched`), a preset's or
     the base config's (None), or with the `@cad` suffix that preset's at the cell's CAD
-    geometry (`peg_env.config.at_cad_geometry`: what the robot knows of the part, not the
-    errors it must face)."""
+    geometry and on its robot (`peg_env.config.at_cad_geometry`: what the robot knows of the
+    part and of itself, not the errors it must face)."""
     if train == MATCHED:
         return config
     if train is not None and train.endswith(CAD):
