@@ -58,7 +58,10 @@ def raw_step_rate(repeats: int, steps: int = 5000, model: str = "reference") -> 
     contacts = d.ncon
     contact = _nstep_rate(m, d, repeats, steps)
     assert result.trace is not None
-    share = float(np.mean(result.trace["tip_z_m"] <= 1e-6))  # peg down on the surface
+    # Peg down on the surface: at rest it sits one contact gap above it (both geoms' margins,
+    # 10 µm at the default 5 µm; issue 21), so the threshold moves with the margin.
+    rest_gap_m = 2 * env.config.contact.margin_m
+    share = float(np.mean(result.trace["tip_z_m"] <= rest_gap_m + 1e-6))
     steps_per_probe = result.duration_s / env.config.wrist.timestep_s
     seconds_per_probe = steps_per_probe * (share / contact + (1 - share) / free)
     return {"steps_per_s": contact, "free_steps_per_s": free, "contacts": contacts,
