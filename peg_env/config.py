@@ -349,6 +349,10 @@ VARIANT_KEYS = (
     + [("wrist", "pose_repeatability_m")]
     + [("variation", f.name) for f in fields(VariationConfig)])
 
+# The `wrist` keys of what carries the peg (issue 22): off (the Cartesian wrist) at their
+# defaults; a recipe trains on the robot it will run on (`at_cad_geometry`).
+EMBODIMENT_KEYS = ("embodiment", "arm_base_xyz_m")
+
 # Keys of the probe stop rules, the transient observation (issue 14), the contact model
 # (issue 10) and the reward's charge for giving up (issue 13): neutral for the physics at their
 # defaults, which reproduce the converged probe on the reference contact; and the embodiment
@@ -357,7 +361,7 @@ LATER_KEYS = ([("probe", k) for k in ("stop_rule", "contact_time_s", "contact_wi
                                       "transient_segments")]
               + [("episode", "observe_transient"), ("episode", "charge_unused_probes")]
               + [("contact", "model")]
-              + [("wrist", "embodiment"), ("wrist", "arm_base_xyz_m")])
+              + [("wrist", k) for k in EMBODIMENT_KEYS])
 
 # Named presets (`build_config("tilted")`): YAML files shipped inside the package (package
 # data), found by name from any directory; the repository has no copies or links of them.
@@ -502,10 +506,6 @@ def build_config(base: dict[str, Any] | str | Path | PegInHoleConfig | None = No
 # as opposed to the errors a variant fixes or draws (tilts, grasp) and a material's friction.
 CAD_GEOMETRY_KEYS = ("peg_radius_m", "radial_clearance_m", "peg_length_m", "peg_mass_kg",
                      "hole_depth_m", "chamfer_m", "ring_segments", "surface_outer_radius_m")
-
-
-# What carries the peg (issue 22): a recipe trains on the robot it will run on.
-EMBODIMENT_KEYS = ("embodiment", "arm_base_xyz_m")
 
 
 def at_cad_geometry(base: PegInHoleConfig, part: PegInHoleConfig) -> PegInHoleConfig:
