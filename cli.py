@@ -1021,7 +1021,8 @@ def rl_search_command(
             summary = method_summary(folder)
         else:
             summary = run_search(out, algo, memory, history, trials, probes, episodes,
-                                 eval_seed, seed, sampler_seed, resolved, log=typer.echo)
+                                 eval_seed, seed, sampler_seed, resolved, log=typer.echo,
+                                 command=command)
         paths = write_search_report(out, results, target=trials, command=command)
     best = summary["best"]
     if best is None:

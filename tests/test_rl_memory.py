@@ -259,7 +259,8 @@ def test_search_writes_trials_and_resumes(tmp_path) -> None:
     study.sampler = rl_search._sampler(0, 1)  # what the killed process had asked
     asked = study.ask(rl_search.distributions(rl_search.space_for("sac", "none")))
     assert asked.number == 1
-    resumed = rl_search.run_search(out, trials=2, **kwargs)
+    resumed = rl_search.run_search(out, trials=2, command="pih rl-search --algo sac (test)",
+                                   **kwargs)
     assert [t["state"] for t in resumed["trials"]] == ["COMPLETE", "COMPLETE"]
     assert [t["params"] for t in resumed["trials"]] == [t["params"] for t in straight["trials"]]
     assert [t["value"] for t in resumed["trials"]] == [t["value"] for t in straight["trials"]]
@@ -273,6 +274,10 @@ def test_search_writes_trials_and_resumes(tmp_path) -> None:
     assert "learning_rate" in saved["space"]["sac"]
     md = paths["md"].read_text()
     assert "2 of 3 trials done (partial" in md and "| 0" in md
+    # each method's section names the command that searched it (the last command run only
+    # names the last method's)
+    assert "Command: `pih rl-search --algo sac (test)`" in md
+    assert saved["methods"]["sac"]["command"] == "pih rl-search --algo sac (test)"
     with pytest.raises(rl_search.SearchError, match="searched with other probes"):
         rl_search.run_search(out, trials=2, **{**kwargs, "probes": 40})
     with pytest.raises(rl_search.SearchError, match="multiple of 1000"):

@@ -34,6 +34,7 @@ from peg_env.config import PegInHoleConfig
 
 SEARCH_EVAL_SEED = 2000
 SEARCH_FILE = "rl_search.json"
+COMMAND_FILE = "command.txt"  # in a method's folder: the CLI line that runs its search
 OPTUNA_EXTRA = "needs optuna (in the [rl] extra): pip install -e \".[rl]\""
 
 # The search space per algorithm: name -> ("log", low, high) | ("float", low, high) |
@@ -181,9 +182,11 @@ def run_search(out: Path, algo: str, memory: str = "none", history: int = 4, tri
                probes: int = 2000, episodes: int = 50, eval_seed: int = SEARCH_EVAL_SEED,
                seed: int = 0, sampler_seed: int = 0, config: PegInHoleConfig | None = None,
                workers: int = 1, log: Callable[[str], Any] = print,
-               progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+               progress: Callable[[int, int], None] | None = None, command: str = ""
+               ) -> dict[str, Any]:
     """Run (or continue) the search of one method to `trials` finished trials; returns the
-    method's summary (`method_summary`)."""
+    method's summary (`method_summary`). `command`: the CLI line that runs it, kept in the
+    method's folder (`COMMAND_FILE`) so that the report can name each method's own command."""
     from learners.models.rl import training_config
 
     check_search(algo, memory, probes, trials, episodes)
@@ -205,6 +208,8 @@ def run_search(out: Path, algo: str, memory: str = "none", history: int = 4, tri
     else:
         folder.mkdir(parents=True, exist_ok=True)
         write_text_atomic(settings_path, json.dumps(settings, indent=1, sort_keys=True))
+    if command:
+        write_text_atomic(folder / COMMAND_FILE, command + "\n")
     import optuna
 
     study = _load_study(folder, method)
@@ -255,7 +260,10 @@ def method_summary(folder: Path) -> dict[str, Any]:
     done = [t for t in trials if t["state"] == optuna.trial.TrialState.COMPLETE.name]
     # the best: highest held-out success, ties to the earlier trial (Optuna's rule)
     best = max(done, key=lambda t: (t["value"], -t["number"])) if done else None
-    return {"method": method, "settings": settings, "trials": trials,
+    command_path = folder / COMMAND_FILE
+    command = (command_path.read_text(encoding="utf-8").strip() if command_path.is_file()
+               else None)
+    return {"method": method, "settings": settings, "command": command, "trials": trials,
             "finished": len(done), "best": best}
 
 
@@ -288,7 +296,7 @@ def _fmt(value: Any) -> str:
 
 def search_markdown(full: dict[str, Any]) -> str:
     lines = ["# RL hyper-parameter search (Optuna)", "",
-             f"Regenerate with `{full['command'] or 'pih rl-search'}` (it resumes: finished "
+             "Regenerate each method with the command in its section (it resumes: finished "
              "trials are read back from the run folder). TPE sampler (10 random start-up "
              "trials), one training seed per method, every trial on a fixed probe budget and "
              "scored by its final actor's success on held-out known-location episodes (not "
@@ -297,10 +305,12 @@ def search_markdown(full: dict[str, Any]) -> str:
     for name, s in full["methods"].items():
         st = s["settings"]
         target = full.get("target_trials")
-        status = (f"{s['finished']} of {target} trials done (partial; resume with the command "
-                  "above)" if target and s["finished"] < target else
+        status = (f"{s['finished']} of {target} trials done (partial; resume with its "
+                  "command)" if target and s["finished"] < target else
                   f"{s['finished']} trials done")
+        command = s.get("command") or (full["command"] if len(full["methods"]) == 1 else None)
         lines += [f"## {name}", "",
+                  *([f"Command: `{command}`", ""] if command else []),
                   f"{status}; {st['probes']} probes per trial, training seed {st['seed']}, "
                   f"{st['episodes']} held-out episodes from seed {st['eval_seed']}; probe stop "
                   f"rule `{st['config']['probe']['stop_rule']}`"
