@@ -8,7 +8,8 @@ What would make these fail, and the measured margins (this machine, MuJoCo 3.x):
 - contact-filter-guarded's mechanisms: from corner starts the divergence guard keeps at most
   RISK_PLAUSIBLE of its plausible set past the limit, and the true offset stays inside it in 5
   of the 6 cases; a found hole is
-  probed, not stepped around; a re-check restart never lowers the best history likelihood.
+  probed, not stepped around; a re-check restart never lowers the best history likelihood;
+  contact-filter-cautious pulls a move that fails the full check back along its segment.
 - end to end, a hole tilted a fixed 2° (toward 40°), the same 6 episodes for both: the contact
   filter inserts 6/6 (bound >= 5), the closed form reading one wrench (analytic) 2/6 (bound
   <= 3). The rates at scale are the sweep's, not this test's: results/CONTACT_FILTER_TABLE.md
@@ -20,6 +21,7 @@ What would make these fail, and the measured margins (this machine, MuJoCo 3.x):
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -28,6 +30,8 @@ from learners.models.wrench_features import centre_of_pressure
 from learners.policies.analytic import AnalyticPolicy
 from learners.policies.contact_filter import (
     RISK_PLAUSIBLE,
+    RISK_POSTERIOR,
+    SHRINK_SHARES,
     ContactFilter,
     ContactFilterModel,
     ContactFilterPolicy,
@@ -77,7 +81,7 @@ CORNERS = [(corner, tilt) for corner in ([0.0095, 0.009], [-0.0098, 0.0092], [0.
            for tilt in (0.0, 2.0)]
 
 
-def _corner_move(corner: list[float], tilt_deg: float
+def _corner_move(corner: list[float], tilt_deg: float, **options: Any
                  ) -> tuple[ContactFilter, np.ndarray, np.ndarray, float]:
     """A guarded filter after one noise-free reading from `corner` (m) on a plate tilted
     `tilt_deg` (toward 2 rad): the filter, the true state, its chosen move and the safe
@@ -90,7 +94,7 @@ def _corner_move(corner: list[float], tilt_deg: float
     truth[0, 0:2] = corner
     truth[0, 2:4] = tilt * np.array([np.cos(2.0), np.sin(2.0)])
     f = ContactFilter(model, config, Prior.for_config(config), 1000,
-                      np.random.default_rng(3), guard=True, half_steps=True)
+                      np.random.default_rng(3), guard=True, half_steps=True, **options)
     height, support, _ = f.predict(truth, np.zeros(2))
     f.update(Reading(np.zeros(2), float(height[0]), support[0], False, 5.0))
     return f, truth, f.best_target(40, True, safe), safe
@@ -111,6 +115,29 @@ def test_divergence_guard_keeps_its_share_of_the_plausible_set(corner: list[floa
     assert f.last_risks[1] == risk, (f.last_risks, risk)
     offsets, w = f.plausible_offsets()
     assert float(w @ (np.hypot(*(offsets + target).T) > safe)) <= RISK_PLAUSIBLE + 0.05
+
+
+@pytest.mark.parametrize("corner", [[0.0095, 0.009], [-0.0098, 0.0092]])
+def test_shrunk_move_passes_the_full_check_on_its_segment(corner: list[float]) -> None:
+    """contact-filter-cautious's check (`shrink`), from a corner of a flat plate with a strict
+    guard (0.5 % of the plausible set): the unshrunk choice takes more than that past the safe
+    radius (measured: 0.75 % and 1.8 %), so the move is pulled back along the segment from
+    the tip's place (the reset pose) to it, by one of SHRINK_SHARES below 1, to a move that
+    takes at most RISK_POSTERIOR of the weighted particles and 0.5 % of the plausible set past;
+    `last_risks` are that move's."""
+    strict = 0.005
+    plain, _, unshrunk, safe = _corner_move(corner, 0.0, risk_plausible=strict)
+    f, _, target, _ = _corner_move(corner, 0.0, risk_plausible=strict, shrink=True)
+    np.testing.assert_array_equal(plain.particles, f.particles)  # same draws up to the choice
+    assert plain.last_risks[1] > strict, plain.last_risks
+    share = float(np.hypot(*target) / np.hypot(*unshrunk))
+    np.testing.assert_allclose(target, share * unshrunk, atol=1e-12)
+    assert share < 1.0 and min(abs(share - s) for s in SHRINK_SHARES) < 1e-9, share
+    offsets, w = f.last_plausible
+    risk_post = float(f.weights() @ (np.hypot(*(f.particles[:, 0:2] + target).T) > safe))
+    risk_set = float(w @ (np.hypot(*(offsets + target).T) > safe))
+    assert f.last_risks == (risk_post, risk_set)
+    assert risk_post <= RISK_POSTERIOR and risk_set <= strict, (risk_post, risk_set)
 
 
 def test_corner_starts_mostly_stay_inside_the_limit() -> None:

@@ -246,6 +246,10 @@ CONTACT_FILTER_ABLATION = {
     # + a divergence guard over a plausible set, half and ring steps, re-check restarts
     # (results/CONTACT_FILTER.md, "development set"): not clearly better, not the default
     "contact-filter-guarded": {"guard": True, "half_steps": True, "recheck": True},
+    # + the chosen move checked on every particle and pulled back until safe, and a guard
+    # allowing 2 % of the plausible set past the limit instead of 10 % (CONTACT_FILTER.md)
+    "contact-filter-cautious": {"guard": True, "half_steps": True, "recheck": True,
+                                "shrink": True, "risk_plausible": 0.02},
 }
 POLICY_NAMES = ("lfd", "analytic", "gp-sign", "gp-regression", "gp-transient", "spiral", "rl",
                 *CONTACT_FILTER_ABLATION, "oracle")

@@ -30,6 +30,10 @@ RISK_POSTERIOR, RISK_PRIOR = 0.02, 0.25
 # nuisances of a particle), those whose history log-likelihood is within PLAUSIBLE_NATS of the
 # best hypothesis found; and the share of it a candidate may take past the limit.
 PLAUSIBLE_DRAWS, PLAUSIBLE_NATS, RISK_PLAUSIBLE = 4000, 8.0, 0.1
+# The shrinking check (`shrink`): the chosen move, measured on every particle (weighted) and the
+# whole plausible set, is pulled back toward where the tip is by these shares of its length
+# until it passes the limits; failing all, the last share is taken.
+SHRINK_SHARES = (1.0, 0.75, 0.5, 0.35, 0.25)
 RING_STEPS_M = (0.003, 0.006)  # the lengths of the candidate steps around the tip (m)
 # Half and ring steps only while the posterior of the hole's place is wider than this (m rms;
 # Why: with a narrow one the move to the hole inserts, and a step that promises a split of the
@@ -118,6 +122,8 @@ class ContactFilter:
     `use_pose=False` drops the height term (the wrench alone). `spread` widens the fitted
     spreads of the readings (Why: the fit's robust spreads leave out the model's systematic
     errors, and a filter that trusts a 4 µm height too much settles on a wrong hypothesis).
+    `guard`, `half_steps`: `best_target`; `recheck`: `_misfits`; `shrink`: `_shrunk`, with
+    `risk_plausible` the share of the plausible set a move may take past the limit.
     Why a resample-move step: the unknowns are fixed over the episode, so plain resampling
     would only copy particles; each resampled particle takes Metropolis moves scored on the
     whole history."""
@@ -125,9 +131,11 @@ class ContactFilter:
     def __init__(self, model: ContactFilterModel, config: PegInHoleConfig, prior: Prior,
                  n_particles: int, rng: np.random.Generator, use_pose: bool = True,
                  moves: int = 4, pool: int = 8, spread: float = 1.0, guard: bool = False,
-                 half_steps: bool = False, recheck: bool = False) -> None:
+                 half_steps: bool = False, recheck: bool = False, shrink: bool = False,
+                 risk_plausible: float = RISK_PLAUSIBLE) -> None:
         self.model, self.config, self.prior = model, config, prior
         self.guard, self.half_steps = guard, half_steps
+        self.shrink, self.risk_plausible = shrink, risk_plausible
         geometry = self.geometry = Geometry.from_config(config)
         self.levers = model.levers(geometry)
         self.rng, self.use_pose, self.moves, self.pool = rng, use_pose, moves, pool
@@ -426,6 +434,7 @@ class ContactFilter:
         x, w = self.particles, self.weights()
         u0 = self.tip_over_hole(x)
         mean = -(w @ u0)
+        self._safe_m = safe_radius_m
         if not active:
             return mean
         rng = self.rng
@@ -468,7 +477,7 @@ class ContactFilter:
             if risk_post + risk_prior < lowest:
                 safest, lowest, safest_risks = t, risk_post + risk_prior, (risk_post,
                                                                           risk_prior)
-            if risk_post > RISK_POSTERIOR or risk_prior > (RISK_PLAUSIBLE if self.guard
+            if risk_post > RISK_POSTERIOR or risk_prior > (self.risk_plausible if self.guard
                                                             else RISK_PRIOR):
                 continue
             height, support, inserted = self.predict(sub, t)
@@ -485,4 +494,29 @@ class ContactFilter:
             if score < best_score:
                 best, best_score, best_risks = t, score, (risk_post, risk_prior)
         self.last_risks = safest_risks if best is None else best_risks
-        return safest if best is None else best
+        target = safest if best is None else best
+        return self._shrunk(target) if self.shrink else target
+
+    def _shrunk(self, target: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The chosen move pulled back toward the tip's place (`SHRINK_SHARES`) until it takes
+        at most `RISK_POSTERIOR` of the weighted particles and the guard's share of its set (the
+        plausible set, or the prior's offsets) past the safe radius. Why: the candidates are
+        screened on a subsample, and when none passes the least risky one is still a gamble
+        (from a corner start, a 2-4 mm wrong move diverges); a shorter move toward it keeps
+        most of what it reads. `last_risks` becomes the returned move's."""
+        here = self.readings[-1].moved
+        w = self.weights()
+        offsets, plausible_w = self.last_plausible
+        limit = self.risk_plausible if self.guard else RISK_PRIOR
+        t = target
+        for share in SHRINK_SHARES:
+            t = here + share * (target - here)
+            risk_post = float(w @ (np.hypot(*(self.particles[:, 0:2] + t).T) > self._safe_m))
+            if offsets is None:
+                risk_set = float(np.mean(np.hypot(*(self._prior_offsets + t).T) > self._safe_m))
+            else:
+                risk_set = float(plausible_w @ (np.hypot(*(offsets + t).T) > self._safe_m))
+            if risk_post <= RISK_POSTERIOR and risk_set <= limit:
+                break
+        self.last_risks = (risk_post, risk_set)
+        return t

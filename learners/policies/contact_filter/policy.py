@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from learners.data.probe_sequences import POSE_SIZE, collect_sequences
-from learners.policies.contact_filter.belief import ContactFilter, Prior
+from learners.policies.contact_filter.belief import RISK_PLAUSIBLE, ContactFilter, Prior
 from learners.policies.contact_filter.geometry import Geometry
 from learners.policies.contact_filter.measurement import ContactFilterModel, read_probe
 from peg_env.config import PegInHoleConfig, at_cad_geometry, build_config
@@ -37,7 +37,9 @@ class ContactFilterPolicy:
     the least spread of the hole's place, `ContactFilter.best_target`).
 
     Ablation switches (issue 20): `use_pose` (the contact height), `use_history` (False: the
-    posterior from the last probe alone, as a one-wrench reader), `active`. Deterministic: the
+    posterior from the last probe alone, as a one-wrench reader), `active`; the divergence
+    guard's options (`guard`, `half_steps`, `recheck`, `shrink`, `risk_plausible`:
+    `ContactFilter`). Deterministic: the
     particles are drawn from `seed` at every `reset`. Reads `obs[:6]` (the wrench) and
     `obs[-6:]` (the pose, `episode.observe_pose`); nothing from `info`."""
 
@@ -48,9 +50,10 @@ class ContactFilterPolicy:
                  n_particles: int = 4000, seed: int = 0, use_pose: bool = True,
                  use_history: bool = True, active: bool = True, moves: int = 4,
                  candidates: int = 40, prior_margin: float = 1.5, spread: float = 1.0,
-                 guard: bool = False, half_steps: bool = False, recheck: bool = False
-                 ) -> None:
+                 guard: bool = False, half_steps: bool = False, recheck: bool = False,
+                 shrink: bool = False, risk_plausible: float = RISK_PLAUSIBLE) -> None:
         self.guard, self.half_steps, self.recheck = guard, half_steps, recheck
+        self.shrink, self.risk_plausible = shrink, risk_plausible
         self.model = model
         self.config = config
         self.n_particles = n_particles
@@ -81,7 +84,8 @@ class ContactFilterPolicy:
         return ContactFilter(self.model, self.config, self.prior, self.n_particles, self._rng,
                              self.use_pose, self.moves, spread=self.spread,
                              guard=self.guard, half_steps=self.half_steps,
-                             recheck=self.recheck)
+                             recheck=self.recheck, shrink=self.shrink,
+                             risk_plausible=self.risk_plausible)
 
     def act(self, obs: NDArray[np.float32], info: dict[str, Any]) -> NDArray[np.float64]:
         pose = np.asarray(obs[-POSE_SIZE:], dtype=float)
