@@ -380,8 +380,9 @@ def evaluate_command(
         help="Policy: lfd, analytic, gp-sign (the paper's LfD+SL), gp-regression (ours), "
              "gp-transient, spiral, rl (pih train-rl), contact-filter (pih fit-filter; its "
              "ablation: contact-filter-one-wrench, contact-filter-pose, "
-             "contact-filter-history; with a divergence guard: contact-filter-guarded, and "
-             "with its chosen move pulled back until safe: contact-filter-cautious), "
+             "contact-filter-history, its variants with a divergence guard: "
+             "contact-filter-guarded, and contact-filter-cautious, which also pulls a move "
+             "back until safe), "
              "oracle (knows where the peg tip is: a ceiling, not a method). Repeatable.")],
     protocol: Annotated[str, typer.Option(
         help="known-location (error U[-R,R]^2 at the nominal hole) or moving-hole (hole in a "
