@@ -13,7 +13,7 @@
 sensor:
   force_noise_std_n: 0.0047  # [N] Fx, Fy: the lab's 0.002 N σ of 20 ms averages scaled to one 280 Hz tick (3.6 ms) for white noise, ×√(0.020·280) = ×2.37 [lab, secondary]
   fz_noise_std_n: 0.0355  # [N] Fz: the lab's 0.015 N of 20 ms averages, ×2.37 as above [lab, secondary]
-  torque_noise_std_nm: 0.0001  # [N·m] ASSUMED (no source gives the moment noise): the lateral force noise × the moment/force resolution ratio (16/752 m) [ati, secondary]
+  torque_noise_std_nm: 0.0001  # [N·m] moment noise NOT PUBLISHED, DERIVED from published figures (not invented, not measured): the lateral force noise × the vendor's moment/force resolution ratio (16/752 m) [ati, lab, secondary]
   force_resolution_n: 0.0  # [N] count step NOT PUBLISHED (finer than the noise); ATI's 1/16 N "resolution" is not a step [ati, secondary]
   torque_resolution_nm: 0.0  # [N·m] count step NOT PUBLISHED; ATI's 1/752 N·m "resolution" is not a step [ati, secondary]
   sample_rate_hz: 0.0  # [Hz] the lab's DAQ sampled at 2 kHz, faster than the 280 Hz loop: a fresh sample every tick [lab, secondary]
