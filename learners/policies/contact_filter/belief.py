@@ -48,6 +48,14 @@ def _ess(logw: NDArray[np.float64]) -> float:
     return float(w.sum() ** 2 / (w * w).sum())
 
 
+def _share_past(offsets: NDArray[np.float64], move: NDArray[np.float64], radius_m: float,
+                weights: NDArray[np.float64] | None = None) -> float:
+    """The share of `offsets` (N, 2; m; equal weights, or `weights` summing to 1) that `move`
+    takes beyond `radius_m` of the taught pose: the divergence guard's risk of a move."""
+    past = np.hypot(*(offsets + move).T) > radius_m
+    return float(np.mean(past) if weights is None else weights @ past)
+
+
 def _systematic(logw: NDArray[np.float64], rng: np.random.Generator) -> NDArray[np.int64]:
     """Systematic resampling indices (less resampling noise than multinomial draws)."""
     w = np.exp(logw - logw.max())
@@ -434,7 +442,6 @@ class ContactFilter:
         x, w = self.particles, self.weights()
         u0 = self.tip_over_hole(x)
         mean = -(w @ u0)
-        self._safe_m = safe_radius_m
         if not active:
             return mean
         rng = self.rng
@@ -468,12 +475,9 @@ class ContactFilter:
         safest, lowest, safest_risks = mean, np.inf, (0.0, 0.0)
         prior_o = self._prior_offsets
         for t in holes:
-            risk_post = float(np.mean(np.hypot(*(sub[:, 0:2] + t).T) > safe_radius_m))
-            if plausible_o is None:
-                risk_prior = float(np.mean(np.hypot(*(prior_o + t).T) > safe_radius_m))
-            else:
-                risk_prior = float(plausible_w @ (np.hypot(*(plausible_o + t).T)
-                                                  > safe_radius_m))
+            risk_post = _share_past(sub[:, 0:2], t, safe_radius_m)
+            risk_prior = (_share_past(prior_o, t, safe_radius_m) if plausible_o is None
+                          else _share_past(plausible_o, t, safe_radius_m, plausible_w))
             if risk_post + risk_prior < lowest:
                 safest, lowest, safest_risks = t, risk_post + risk_prior, (risk_post,
                                                                           risk_prior)
@@ -495,9 +499,10 @@ class ContactFilter:
                 best, best_score, best_risks = t, score, (risk_post, risk_prior)
         self.last_risks = safest_risks if best is None else best_risks
         target = safest if best is None else best
-        return self._shrunk(target) if self.shrink else target
+        return self._shrunk(target, safe_radius_m) if self.shrink else target
 
-    def _shrunk(self, target: NDArray[np.float64]) -> NDArray[np.float64]:
+    def _shrunk(self, target: NDArray[np.float64], safe_radius_m: float
+                ) -> NDArray[np.float64]:
         """The chosen move pulled back toward the tip's place (`SHRINK_SHARES`) until it takes
         at most `RISK_POSTERIOR` of the weighted particles and the guard's share of its set (the
         plausible set, or the prior's offsets) past the safe radius. Why: the candidates are
@@ -508,14 +513,11 @@ class ContactFilter:
         w = self.weights()
         offsets, plausible_w = self.last_plausible
         limit = self.risk_plausible if self.guard else RISK_PRIOR
-        t = target
         for share in SHRINK_SHARES:
             t = here + share * (target - here)
-            risk_post = float(w @ (np.hypot(*(self.particles[:, 0:2] + t).T) > self._safe_m))
-            if offsets is None:
-                risk_set = float(np.mean(np.hypot(*(self._prior_offsets + t).T) > self._safe_m))
-            else:
-                risk_set = float(plausible_w @ (np.hypot(*(offsets + t).T) > self._safe_m))
+            risk_post = _share_past(self.particles[:, 0:2], t, safe_radius_m, w)
+            risk_set = (_share_past(self._prior_offsets, t, safe_radius_m) if offsets is None
+                        else _share_past(offsets, t, safe_radius_m, plausible_w))
             if risk_post <= RISK_POSTERIOR and risk_set <= limit:
                 break
         self.last_risks = (risk_post, risk_set)
