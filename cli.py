@@ -381,8 +381,9 @@ def evaluate_command(
              "gp-transient, spiral, rl (pih train-rl), contact-filter (pih fit-filter; its "
              "ablation: contact-filter-one-wrench, contact-filter-pose, "
              "contact-filter-history, its variants with a divergence guard: "
-             "contact-filter-guarded, and contact-filter-cautious, which also pulls a move "
-             "back until safe), "
+             "contact-filter-guarded, contact-filter-cautious, which also pulls a move "
+             "back until safe, and contact-filter-ramped, whose guard loosens as the probes "
+             "run out), "
              "oracle (knows where the peg tip is: a ceiling, not a method). Repeatable.")],
     protocol: Annotated[str, typer.Option(
         help="known-location (error U[-R,R]^2 at the nominal hole) or moving-hole (hole in a "

@@ -9,7 +9,8 @@ What would make these fail, and the measured margins (this machine, MuJoCo 3.x):
   RISK_PLAUSIBLE of its plausible set past the limit, and the true offset stays inside it in 5
   of the 6 cases; a found hole is
   probed, not stepped around; a re-check restart never lowers the best history likelihood;
-  contact-filter-cautious pulls a move that fails the full check back along its segment.
+  contact-filter-cautious pulls a move that fails the full check back along its segment;
+  contact-filter-ramped's guard follows its ramp in the number of readings.
 - end to end, a hole tilted a fixed 2° (toward 40°), the same 6 episodes for both: the contact
   filter inserts 6/6 (bound >= 5), the closed form reading one wrench (analytic) 2/6 (bound
   <= 3). The rates at scale are the sweep's, not this test's: results/CONTACT_FILTER_TABLE.md
@@ -29,6 +30,7 @@ import pytest
 from learners.models.wrench_features import centre_of_pressure
 from learners.policies.analytic import AnalyticPolicy
 from learners.policies.contact_filter import (
+    RAMP_HOLD_READINGS,
     RISK_PLAUSIBLE,
     RISK_POSTERIOR,
     SHRINK_SHARES,
@@ -138,6 +140,31 @@ def test_shrunk_move_passes_the_full_check_on_its_segment(corner: list[float]) -
     risk_set = float(w @ (np.hypot(*(offsets + target).T) > safe))
     assert f.last_risks == (risk_post, risk_set)
     assert risk_post <= RISK_POSTERIOR and risk_set <= strict, (risk_post, risk_set)
+
+
+def test_loosening_guard_follows_its_ramp() -> None:
+    """contact-filter-ramped's guard (`risk_plausible_final`): the share a move may take past
+    the limit is `risk_plausible` up to RAMP_HOLD_READINGS readings, then linear in the
+    readings to `risk_plausible_final` for the last probe (max_probes - 1 readings), and held
+    there; without the option it is `risk_plausible` throughout; bad shares are refused."""
+    f, *_ = _corner_move([0.0095, 0.009], 0.0, risk_plausible=0.02,
+                         risk_plausible_final=0.25)
+    plain, *_ = _corner_move([0.0095, 0.009], 0.0, risk_plausible=0.02)
+    last = f.config.episode.max_probes - 1
+    first = f.readings[0]
+    for k in range(1, 12):
+        f.readings = plain.readings = [first] * k
+        ramp = min(max((k - RAMP_HOLD_READINGS) / (last - RAMP_HOLD_READINGS), 0.0), 1.0)
+        assert f.guard_limit() == pytest.approx(0.02 + 0.23 * ramp, abs=1e-15), k
+        assert plain.guard_limit() == 0.02
+    f.readings = [first] * 6  # half-way along the ramp of the paper's 10 probes
+    assert f.guard_limit() == pytest.approx(0.135)
+    with pytest.raises(ValueError, match="needs guard=True"):
+        ContactFilter(f.model, f.config, f.prior, 10, np.random.default_rng(0),
+                      risk_plausible_final=0.25)
+    with pytest.raises(ValueError, match=r"in \[0, 1\]"):
+        ContactFilter(f.model, f.config, f.prior, 10, np.random.default_rng(0), guard=True,
+                      risk_plausible_final=1.5)
 
 
 def test_corner_starts_mostly_stay_inside_the_limit() -> None:

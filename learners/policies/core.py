@@ -250,6 +250,11 @@ CONTACT_FILTER_ABLATION = {
     # allowing 2 % of the plausible set past the limit instead of 10 % (CONTACT_FILTER.md)
     "contact-filter-cautious": {"guard": True, "half_steps": True, "recheck": True,
                                 "shrink": True, "risk_plausible": 0.02},
+    # + the guard loosened as the probes run out: 2 % of the plausible set for the first
+    # probes, rising to 25 % for the last (ContactFilter.guard_limit, CONTACT_FILTER.md)
+    "contact-filter-ramped": {"guard": True, "half_steps": True, "recheck": True,
+                              "shrink": True, "risk_plausible": 0.02,
+                              "risk_plausible_final": 0.25},
 }
 POLICY_NAMES = ("lfd", "analytic", "gp-sign", "gp-regression", "gp-transient", "spiral", "rl",
                 *CONTACT_FILTER_ABLATION, "oracle")

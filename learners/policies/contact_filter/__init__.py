@@ -37,6 +37,7 @@ robot's own pose (`episode.observe_pose`).
 from learners.data.probe_sequences import NUISANCE_KEYS, POSE_SIZE, collect_sequences
 from learners.policies.contact_filter.belief import (
     ESS_FRACTION,
+    RAMP_HOLD_READINGS,
     RISK_PLAUSIBLE,
     RISK_POSTERIOR,
     RISK_PRIOR,
@@ -72,6 +73,7 @@ __all__ = [
     "POSE_SIZE",
     "collect_sequences",
     "ESS_FRACTION",
+    "RAMP_HOLD_READINGS",
     "RISK_PLAUSIBLE",
     "RISK_POSTERIOR",
     "RISK_PRIOR",

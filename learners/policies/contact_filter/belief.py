@@ -34,6 +34,10 @@ PLAUSIBLE_DRAWS, PLAUSIBLE_NATS, RISK_PLAUSIBLE = 4000, 8.0, 0.1
 # whole plausible set, is pulled back toward where the tip is by these shares of its length
 # until it passes the limits; failing all, the last share is taken.
 SHRINK_SHARES = (1.0, 0.75, 0.5, 0.35, 0.25)
+# The loosening guard (`risk_plausible_final`): the share of the plausible set a move may take
+# past the limit stays at `risk_plausible` while at most RAMP_HOLD_READINGS probes have been
+# read, then rises linearly to `risk_plausible_final` for the episode's last probe.
+RAMP_HOLD_READINGS = 3
 RING_STEPS_M = (0.003, 0.006)  # the lengths of the candidate steps around the tip (m)
 # Half and ring steps only while the posterior of the hole's place is wider than this (m rms;
 # Why: with a narrow one the move to the hole inserts, and a step that promises a split of the
@@ -131,7 +135,8 @@ class ContactFilter:
     spreads of the readings (Why: the fit's robust spreads leave out the model's systematic
     errors, and a filter that trusts a 4 µm height too much settles on a wrong hypothesis).
     `guard`, `half_steps`: `best_target`; `recheck`: `_misfits`; `shrink`: `_shrunk`, with
-    `risk_plausible` the share of the plausible set a move may take past the limit.
+    `risk_plausible` the share of the plausible set a move may take past the limit
+    (`risk_plausible_final`: loosened toward it as the probes run out, `guard_limit`).
     Why a resample-move step: the unknowns are fixed over the episode, so plain resampling
     would only copy particles; each resampled particle takes Metropolis moves scored on the
     whole history."""
@@ -140,10 +145,20 @@ class ContactFilter:
                  n_particles: int, rng: np.random.Generator, use_pose: bool = True,
                  moves: int = 4, pool: int = 8, spread: float = 1.0, guard: bool = False,
                  half_steps: bool = False, recheck: bool = False, shrink: bool = False,
-                 risk_plausible: float = RISK_PLAUSIBLE) -> None:
+                 risk_plausible: float = RISK_PLAUSIBLE,
+                 risk_plausible_final: float | None = None) -> None:
+        if risk_plausible_final is not None and not guard:
+            raise ValueError("risk_plausible_final loosens the plausible-set guard: it needs "
+                             "guard=True")
+        for name, share in (("risk_plausible", risk_plausible),
+                            ("risk_plausible_final", risk_plausible_final)):
+            if share is not None and not 0.0 <= share <= 1.0:
+                raise ValueError(f"{name} is a share of the plausible set, in [0, 1]; "
+                                 f"got {share}")
         self.model, self.config, self.prior = model, config, prior
         self.guard, self.half_steps = guard, half_steps
         self.shrink, self.risk_plausible = shrink, risk_plausible
+        self.risk_plausible_final = risk_plausible_final
         geometry = self.geometry = Geometry.from_config(config)
         self.levers = model.levers(geometry)
         self.rng, self.use_pose, self.moves, self.pool = rng, use_pose, moves, pool
@@ -295,6 +310,25 @@ class ContactFilter:
             # keep the better of the two searches (by the best history likelihood)
             self.particles, self.free, self.loglik, self.logw = saved
 
+    def guard_limit(self) -> float:
+        """The share of the guard's set (the plausible set with `guard`, else the prior's
+        offsets) the next move may take past the limit. With `risk_plausible_final` it rises
+        from `risk_plausible` after `RAMP_HOLD_READINGS` readings, linearly in the readings,
+        to `risk_plausible_final` for the episode's last probe (max_probes - 1 readings).
+        Why: a divergence and a last probe that misses both end the episode unsuccessful,
+        so the price of a risky move falls as the probes run out, while a cautious one spent
+        late leaves the episode out of probes (results/CONTACT_FILTER.md: under the FT 300's
+        wide posteriors the 2 % guard's ring steps run out of probes)."""
+        if not self.guard:
+            return RISK_PRIOR
+        final = self.risk_plausible_final
+        last = self.config.episode.max_probes - 1
+        if final is None or last <= RAMP_HOLD_READINGS:
+            return self.risk_plausible
+        share = (len(self.readings) - RAMP_HOLD_READINGS) / (last - RAMP_HOLD_READINGS)
+        share = min(max(share, 0.0), 1.0)
+        return self.risk_plausible + share * (final - self.risk_plausible)
+
     def plausible_offsets(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The divergence guard's plausible offsets o and their weights: a fixed uniform draw
         of o over the prior's square, each paired with the nuisances (tilts, grasp, flags) of
@@ -434,7 +468,7 @@ class ContactFilter:
         and (`half_steps`) half steps toward each and known steps around the tip. The
         divergence guard drops those whose move would take the commanded wrist beyond
         `safe_radius_m` of the taught pose for more than `RISK_POSTERIOR` of the particles,
-        or more than `RISK_PLAUSIBLE` of the plausible set (`guard`, `plausible_offsets`;
+        or more than `guard_limit()` of the plausible set (`guard`, `plausible_offsets`;
         without it `RISK_PRIOR` of the prior's offsets); if none is left, the least risky.
         The chosen target's two risks are kept in `last_risks`, and the plausible set they
         were measured on in `last_plausible` (a fresh `plausible_offsets` call draws other
@@ -473,6 +507,7 @@ class ContactFilter:
         scale_c = 2.0 * self.typical_support_std_m
         best, best_score, best_risks = None, np.inf, (0.0, 0.0)
         safest, lowest, safest_risks = mean, np.inf, (0.0, 0.0)
+        limit = self.guard_limit()
         prior_o = self._prior_offsets
         for t in holes:
             risk_post = _share_past(sub[:, 0:2], t, safe_radius_m)
@@ -481,8 +516,7 @@ class ContactFilter:
             if risk_post + risk_prior < lowest:
                 safest, lowest, safest_risks = t, risk_post + risk_prior, (risk_post,
                                                                           risk_prior)
-            if risk_post > RISK_POSTERIOR or risk_prior > (self.risk_plausible if self.guard
-                                                            else RISK_PRIOR):
+            if risk_post > RISK_POSTERIOR or risk_prior > limit:
                 continue
             height, support, inserted = self.predict(sub, t)
             y = np.column_stack([height / scale_h, support / scale_c])
@@ -512,7 +546,7 @@ class ContactFilter:
         here = self.readings[-1].moved
         w = self.weights()
         offsets, plausible_w = self.last_plausible
-        limit = self.risk_plausible if self.guard else RISK_PRIOR
+        limit = self.guard_limit()
         for share in SHRINK_SHARES:
             t = here + share * (target - here)
             risk_post = _share_past(self.particles[:, 0:2], t, safe_radius_m, w)

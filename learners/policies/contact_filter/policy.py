@@ -38,8 +38,8 @@ class ContactFilterPolicy:
 
     Ablation switches (issue 20): `use_pose` (the contact height), `use_history` (False: the
     posterior from the last probe alone, as a one-wrench reader), `active`; the divergence
-    guard's options (`guard`, `half_steps`, `recheck`, `shrink`, `risk_plausible`:
-    `ContactFilter`). Deterministic: the
+    guard's options (`guard`, `half_steps`, `recheck`, `shrink`, `risk_plausible`,
+    `risk_plausible_final`: `ContactFilter`). Deterministic: the
     particles are drawn from `seed` at every `reset`. Reads `obs[:6]` (the wrench) and
     `obs[-6:]` (the pose, `episode.observe_pose`); nothing from `info`."""
 
@@ -51,9 +51,11 @@ class ContactFilterPolicy:
                  use_history: bool = True, active: bool = True, moves: int = 4,
                  candidates: int = 40, prior_margin: float = 1.5, spread: float = 1.0,
                  guard: bool = False, half_steps: bool = False, recheck: bool = False,
-                 shrink: bool = False, risk_plausible: float = RISK_PLAUSIBLE) -> None:
+                 shrink: bool = False, risk_plausible: float = RISK_PLAUSIBLE,
+                 risk_plausible_final: float | None = None) -> None:
         self.guard, self.half_steps, self.recheck = guard, half_steps, recheck
         self.shrink, self.risk_plausible = shrink, risk_plausible
+        self.risk_plausible_final = risk_plausible_final
         self.model = model
         self.config = config
         self.n_particles = n_particles
@@ -85,7 +87,8 @@ class ContactFilterPolicy:
                              self.use_pose, self.moves, spread=self.spread,
                              guard=self.guard, half_steps=self.half_steps,
                              recheck=self.recheck, shrink=self.shrink,
-                             risk_plausible=self.risk_plausible)
+                             risk_plausible=self.risk_plausible,
+                             risk_plausible_final=self.risk_plausible_final)
 
     def act(self, obs: NDArray[np.float32], info: dict[str, Any]) -> NDArray[np.float64]:
         pose = np.asarray(obs[-POSE_SIZE:], dtype=float)
