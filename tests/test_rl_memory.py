@@ -278,6 +278,15 @@ def test_search_writes_trials_and_resumes(tmp_path) -> None:
     # names the last method's)
     assert "Command: `pih rl-search --algo sac (test)`" in md
     assert saved["methods"]["sac"]["command"] == "pih rl-search --algo sac (test)"
+    # a report from a folder without that search (another machine's) keeps the earlier one
+    other = tmp_path / "other"
+    rl_search.run_search(other, trials=1, **{**kwargs, "memory": "correction"})
+    merged = json.loads(rl_search.write_search_report(other, tmp_path / "results",
+                                                      target=3)["json"].read_text())
+    assert sorted(merged["methods"]) == ["sac", "sac-correction"]
+    assert merged["methods"]["sac"] == saved["methods"]["sac"]
+    with pytest.raises(rl_search.SearchError, match="no search of"):
+        rl_search.write_search_report(other, tmp_path / "results", methods=["ppo-lstm"])
     with pytest.raises(rl_search.SearchError, match="searched with other probes"):
         rl_search.run_search(out, trials=2, **{**kwargs, "probes": 40})
     with pytest.raises(rl_search.SearchError, match="multiple of 1000"):

@@ -270,11 +270,24 @@ def method_summary(folder: Path) -> dict[str, Any]:
 def write_search_report(out: Path, results: Path, methods: Sequence[str] | None = None,
                         target: int | None = None, command: str = "") -> dict[str, Path]:
     """`rl_search.json` and `RL_SEARCH.md` in `results` from the method folders under `out`
-    (all of them, or `methods`). `target`: trials asked for, to mark a search as partial."""
+    (all of them, or `methods`). `target`: trials asked for, to mark a search as partial.
+    A method that an earlier report in `results` holds and `out` does not (searched in
+    another folder, or on another machine) is kept as that report has it. Why: a report
+    written from a fresh `out` must not erase the searches it did not run."""
     out = Path(out)
-    names = list(methods) if methods else sorted(
-        p.name for p in out.iterdir() if (p / "search.json").is_file())
-    summaries = {name: method_summary(out / name) for name in names}
+    names = sorted(p.name for p in out.iterdir() if (p / "search.json").is_file()) \
+        if out.is_dir() else []
+    summaries = {name: method_summary(out / name) for name in names
+                 if methods is None or name in methods}
+    earlier = Path(results) / SEARCH_FILE
+    if earlier.is_file():
+        kept = json.loads(earlier.read_text(encoding="utf-8")).get("methods", {})
+        summaries.update({n: s for n, s in kept.items() if n not in summaries
+                          and (methods is None or n in methods)})
+        summaries = dict(sorted(summaries.items()))
+    missing = sorted(set(methods or ()) - set(summaries))
+    if missing:
+        raise SearchError(f"no search of {missing} under {out} nor in {earlier}")
     full = {"schema_version": 1, "command": command, "target_trials": target,
             "space": {n: s["settings"]["space"] for n, s in summaries.items()},
             "methods": summaries,
