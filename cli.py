@@ -982,7 +982,9 @@ def rl_search_command(
     network width, gamma, target entropy (SAC) or entropy coefficient, rollout, epochs and GAE
     lambda (PPO), updates per probe (SAC), reward scale, and the LSTM width (lstm). The study
     is an Optuna SQLite storage under OUT; a killed search rerun with the same command reruns
-    the trial in progress from its checkpoint and asks what an uninterrupted search would. The
+    the trial in progress from its checkpoint and asks what an uninterrupted search would; a
+    method with no folder under OUT starts from the finished trials RESULTS/rl_search.json
+    holds for it (searched on another machine) and continues as that search would. The
     space, every trial and the winners go to RESULTS/rl_search.json and RL_SEARCH.md; train
     with the winners by `pih rl-study --tuned RESULTS/rl_search.json`.
     """
@@ -1025,7 +1027,7 @@ def rl_search_command(
         else:
             summary = run_search(out, algo, memory, history, trials, probes, episodes,
                                  eval_seed, seed, sampler_seed, resolved, log=typer.echo,
-                                 command=command)
+                                 command=command, results=results)
         paths = write_search_report(out, results, target=trials, command=command)
     best = summary["best"]
     if best is None:

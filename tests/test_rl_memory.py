@@ -287,6 +287,17 @@ def test_search_writes_trials_and_resumes(tmp_path) -> None:
     assert merged["methods"]["sac"] == saved["methods"]["sac"]
     with pytest.raises(rl_search.SearchError, match="no search of"):
         rl_search.write_search_report(other, tmp_path / "results", methods=["ppo-lstm"])
+    # on a machine without the folder, the search continues from the report's finished
+    # trials and asks what the search continued in its own folder asks
+    fresh = rl_search.run_search(tmp_path / "fresh", trials=3, results=tmp_path / "results",
+                                 **kwargs)
+    continued = rl_search.run_search(out, trials=3, **kwargs)
+    assert [t["params"] for t in fresh["trials"]] == [t["params"] for t in continued["trials"]]
+    assert [t["value"] for t in fresh["trials"]] == [t["value"] for t in continued["trials"]]
+    assert fresh["trials"][0]["successes"] == continued["trials"][0]["successes"]
+    with pytest.raises(rl_search.SearchError, match="with other settings"):
+        rl_search.run_search(tmp_path / "fresh-other", trials=3, results=tmp_path / "results",
+                             **{**kwargs, "eval_seed": 7})
     with pytest.raises(rl_search.SearchError, match="searched with other probes"):
         rl_search.run_search(out, trials=2, **{**kwargs, "probes": 40})
     with pytest.raises(rl_search.SearchError, match="multiple of 1000"):

@@ -10,10 +10,11 @@ study's final curves, nor the GP sweep's collection seeds).
 
 Resuming: trials are asked with `study.ask` and told with `study.tell`; a trial left RUNNING by
 a killed process is rerun with its stored parameters (its run folder continues from its
-checkpoint) before new ones are asked. The TPE sampler is rebuilt for every new trial with
-seed (sampler seed, trial number), so the parameters of trial n are a function of the trials
-before it, and an interrupted search continued with the same command asks what an
-uninterrupted one would have.
+checkpoint) before new ones are asked. On another machine (no `OUT`), a search starts from the
+finished trials of the committed report (`run_search(results=...)`). The TPE sampler is
+rebuilt for every new trial with seed (sampler seed, trial number), so the parameters of
+trial n are a function of the trials before it, and an interrupted search continued with the
+same command asks what an uninterrupted one would have.
 
 `write_search_report` writes `rl_search.json` (space, every trial, the winners) and
 `RL_SEARCH.md` into the results folder; `pih rl-study --tuned results/rl_search.json` trains
@@ -182,11 +183,13 @@ def run_search(out: Path, algo: str, memory: str = "none", history: int = 4, tri
                probes: int = 2000, episodes: int = 50, eval_seed: int = SEARCH_EVAL_SEED,
                seed: int = 0, sampler_seed: int = 0, config: PegInHoleConfig | None = None,
                workers: int = 1, log: Callable[[str], Any] = print,
-               progress: Callable[[int, int], None] | None = None, command: str = ""
-               ) -> dict[str, Any]:
+               progress: Callable[[int, int], None] | None = None, command: str = "",
+               results: Path | None = None) -> dict[str, Any]:
     """Run (or continue) the search of one method to `trials` finished trials; returns the
     method's summary (`method_summary`). `command`: the CLI line that runs it, kept in the
-    method's folder (`COMMAND_FILE`) so that the report can name each method's own command."""
+    method's folder (`COMMAND_FILE`) so that the report can name each method's own command.
+    `results`: a folder whose report (`write_search_report`) may hold this method's finished
+    trials; a study with no trials yet starts from them (`_restore`)."""
     from learners.models.rl import training_config
 
     check_search(algo, memory, probes, trials, episodes)
@@ -214,6 +217,11 @@ def run_search(out: Path, algo: str, memory: str = "none", history: int = 4, tri
 
     study = _load_study(folder, method)
     dists = distributions(space_for(algo, memory))
+    if results is not None and not study.trials:
+        restored = _restore(study, folder, Path(results) / SEARCH_FILE, method, settings, dists)
+        if restored:
+            log(f"rl-search {method}: {restored} finished trials restored from "
+                f"{Path(results) / SEARCH_FILE}")
     common = (algo, memory, history, seed, probes, episodes, eval_seed, config, workers)
     for trial in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
         log(f"rl-search {method}: resume trial {trial.number} (left running)")
@@ -231,6 +239,44 @@ def run_search(out: Path, algo: str, memory: str = "none", history: int = 4, tri
         log(f"rl-search {method}: trial {trial.number}: {record['successes']}/"
             f"{record['episodes']} held-out insertions")
     return method_summary(folder)
+
+
+def _restore(study: Any, folder: Path, report: Path, method: str, settings: dict[str, Any],
+             dists: dict[str, Any]) -> int:
+    """Add to an empty `study` the finished trials that `report` holds for `method`, if it
+    was searched with the same settings (the worker count aside), and write their records;
+    returns how many. Why: the committed report is what survives a machine that is not kept
+    (an Optuna storage and run folders under runs/ are not committed), and TPE's next ask
+    depends only on the finished trials' parameters and values, so the search continues as
+    it would have in its own folder. The report's trials must be finished from 0 up, the last
+    one possibly left running (it is asked again, with the same parameters)."""
+    import optuna
+
+    if not report.is_file():
+        return 0
+    earlier = json.loads(report.read_text(encoding="utf-8")).get("methods", {}).get(method)
+    if not earlier:
+        return 0
+    same = {k: v for k, v in settings.items() if k != "workers"}
+    old = {k: v for k, v in earlier["settings"].items() if k != "workers"}
+    if json.dumps(old, sort_keys=True) != json.dumps(same, sort_keys=True):
+        raise SearchError(f"{report} holds a search of {method} with other settings; search "
+                          "with its settings (its command) or choose another --results")
+    trials = sorted(earlier["trials"], key=lambda t: t["number"])
+    done = [t for t in trials if t["state"] == "COMPLETE"]
+    if [t["number"] for t in done] != list(range(len(done))) or len(trials) > len(done) + 1:
+        raise SearchError(f"{report}'s trials of {method} are not finished from 0 up (one "
+                          "left running at the end at most): it cannot be continued")
+    for t in done:
+        study.add_trial(optuna.trial.create_trial(params=t["params"], distributions=dists,
+                                                  value=t["value"]))
+        record = {"number": t["number"], "params": t["params"], "probes": settings["probes"],
+                  "value": t["value"], "successes": t["successes"], "episodes": t["episodes"],
+                  "mean_probes_success": t["mean_probes_success"],
+                  "train_wall_s": t["train_wall_s"], "restored_from": str(report)}
+        write_text_atomic(folder / "trials" / f"trial-{t['number']:04d}" / "trial.json",
+                          json.dumps(record, indent=1))
+    return len(done)
 
 
 def _finished(study: Any) -> int:
