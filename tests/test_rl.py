@@ -414,3 +414,25 @@ def test_study_report_from_runs_and_sweep_rows(tiny_run, tmp_path) -> None:
     assert saved["thresholds"]["gp-regression"]["median_held"]["0.9"] == 100
     absent = write_rl_report(study, tmp_path / "alone", tmp_path / "missing.json")
     assert "is absent" in absent["md"].read_text()
+
+
+def test_study_takes_finished_runs_from_its_report_when_their_folders_are_gone(
+        tmp_path) -> None:
+    """A study rerun on a machine without its run folders (a fresh `--out`) takes a run the
+    report holds finished, with the same settings and evaluation, from the report and trains
+    nothing; a longer budget, or another checkpoint interval, trains again."""
+    from learners.studies.rl_study import run_rl_study
+
+    common = {"results": tmp_path / "results", "algos": ["sac"], "seeds": [0],
+              "eval_every": 20, "episodes": 2, "config": TASK,
+              "hyperparameters": {"sac": TINY["sac"]}, "stage": lambda _: None}
+    first = run_rl_study(tmp_path / "a", probes=40, **common)
+    again = run_rl_study(tmp_path / "b", probes=40, **common)
+    assert not (tmp_path / "b").exists()  # nothing trained
+    assert again["runs"] == first["runs"]
+    shorter = run_rl_study(tmp_path / "c", probes=20, **common)
+    assert not (tmp_path / "c").exists()
+    assert [p["train_probes"] for p in shorter["runs"]["sac"]["0"]["points"]] == [0, 20]
+    assert shorter["runs"]["sac"]["0"]["probes_done"] == 20  # not a finished 40-probe run
+    longer = run_rl_study(tmp_path / "d", probes=60, **common)
+    assert longer["runs"]["sac"]["0"]["probes_done"] == 60 and (tmp_path / "d").is_dir()

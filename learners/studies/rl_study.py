@@ -159,9 +159,23 @@ def run_rl_study(out: Path, results: Path, algos: Sequence[str], seeds: Sequence
     for setting in settings.values():  # every input error before the first probe
         setting.check(probes)
     runs: dict[str, dict[str, Any]] = {}
+    kept = _finished_runs(Path(results) / "rl_study.json", probes, eval_every, episodes,
+                          eval_seed, config)
     for (algo, memory, seed), setting in settings.items():
         name = method_name(algo, memory, history)
         path = run_folder(out, algo, seed, memory, history)
+        earlier = kept.get(name, {}).get(str(seed))
+        if earlier is not None and read_run(path) is None and json.dumps(
+                earlier["settings"], sort_keys=True) == json.dumps(setting.to_dict(),
+                                                                   sort_keys=True):
+            stage(f"rl-study: {name} seed {seed}: finished to {earlier['probes_done']} probes "
+                  f"in {Path(results) / 'rl_study.json'} (no run folder here), taken from it")
+            # a longer run read to this budget: its points and probes up to it, so that a
+            # later, longer study does not take a curve cut short for a finished one
+            runs.setdefault(name, {})[str(seed)] = {
+                **earlier, "probes_done": min(earlier["probes_done"], probes),
+                "points": [q for q in earlier["points"] if q["train_probes"] <= probes]}
+            continue
         if report_only:
             run = read_run(path)
             if run is None:
@@ -187,6 +201,27 @@ def run_rl_study(out: Path, results: Path, algos: Sequence[str], seeds: Sequence
              "config_hash": config.config_hash(), "runs": runs}
     write_rl_report(study, results, sample_efficiency, gp_preset)
     return study
+
+
+def _finished_runs(report: Path, probes: int, eval_every: int, episodes: int, eval_seed: int,
+                   config: PegInHoleConfig) -> dict[str, dict[str, Any]]:
+    """The runs an earlier report (`rl_study.json`) holds trained to at least `probes` and
+    evaluated as this study evaluates them (checkpoint interval, episodes, seed, the same
+    configuration), by method and seed. Why: the report is what survives a machine that is
+    not kept (run folders under runs/ are not committed), and a finished run trained with
+    the same settings is the same run, since runs are bit-identical under their seed; a
+    run short of `probes` cannot be continued without its checkpoint and is trained again."""
+    if not report.is_file():
+        return {}
+    earlier = json.loads(report.read_text(encoding="utf-8"))
+    same = ((earlier.get("config_hash"), earlier.get("eval_every"), earlier.get("episodes"),
+             earlier.get("eval_seed")) == (config.config_hash(), eval_every, episodes,
+                                           eval_seed))
+    if not same:
+        return {}
+    return {name: {seed: run for seed, run in seeds.items()
+                   if run.get("probes_done", 0) >= probes}
+            for name, seeds in earlier.get("runs", {}).items()}
 
 
 def read_diagnostics(run_path: Path) -> list[dict[str, Any]]:
