@@ -114,3 +114,14 @@ def test_contact_filter_section_states_the_target_row_by_row() -> None:
     assert "| tight-0.2 | 195/200" in text  # a preset name, not a file stem
     assert "below it in 1 of 3 rows (tilted)." in text  # 195/200 = 97.5 % meets it
     assert "(1200 probes of the randomized draws" in text
+    # a guarded variant's table: its column beside the default's, totals and rows at target
+    variant = {"spec": {"name": "contact-filter-ramped-table",
+                        "policies": ["contact-filter-ramped"]},
+               "rows": [{**row(None, 199), "policy": "contact-filter-ramped"},
+                        {**row("tilted", 196), "policy": "contact-filter-ramped"}]}
+    text = "\n".join(contact_filter_section(table, None, None, [variant]))
+    assert "| row | contact-filter | contact-filter-ramped |" in text
+    assert "| tilted | 190/200 [0.90, 1.00] | 196/200 [0.90, 1.00] |" in text
+    assert "| tight-0.2 | 195/200 [0.90, 1.00] | – |" in text
+    assert "| total | 585 | 395 |" in text
+    assert "contact-filter 2, contact-filter-ramped 2 of 3." in text

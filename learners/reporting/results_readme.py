@@ -47,8 +47,11 @@ def render(results: Path) -> str:
         lines += variants_section(variants)
     table = _load(results / "contact_filter_table.json")
     if table is not None:
+        guarded = [t for t in (_load(results / f"contact_filter_{v}_table.json")
+                               for v in GUARDED_VARIANTS) if t is not None]
         lines += contact_filter_section(table, _load(results / "contact_filter_ablation.json"),
-                                        _load(results / "contact_filter_extrapolation.json"))
+                                        _load(results / "contact_filter_extrapolation.json"),
+                                        guarded)
     sensor = _load(results / "sensor_robustness.json")
     if sensor is not None:
         lines += sensor_section(sensor)
@@ -63,6 +66,8 @@ def render(results: Path) -> str:
 
 
 TARGET_RATE = 0.975  # issue 20: every row of clearance >= 0.2 mm
+# The contact filter's guarded variants with a table of their own (contact_filter_<v>_table.json)
+GUARDED_VARIANTS = ("cautious", "ramped")
 
 
 def _cell(row: dict[str, Any]) -> str:
@@ -71,9 +76,11 @@ def _cell(row: dict[str, Any]) -> str:
 
 
 def contact_filter_section(table: dict[str, Any], ablation: dict[str, Any] | None,
-                           extrapolation: dict[str, Any] | None) -> list[str]:
+                           extrapolation: dict[str, Any] | None,
+                           guarded: list[dict[str, Any]] | None = None) -> list[str]:
     """The contact filter (issue 20) from its sweeps: success per row against the target,
-    what each input buys, and off its training draws."""
+    its guarded variants on the same episodes (`guarded`: their tables), what each input
+    buys, and off its training draws."""
     def name(preset: str | None) -> str:
         if preset is None:
             return "nominal"
@@ -98,6 +105,26 @@ def contact_filter_section(table: dict[str, Any], ablation: dict[str, Any] | Non
     lines += ["", f"- Target ({TARGET_RATE:.1%} in every row): "
                   + (f"below it in {len(below)} of {len(rows)} rows ({', '.join(below)})."
                      if below else f"met in all {len(rows)} rows."), ""]
+    if guarded:
+        columns = [(t["spec"]["name"], t["spec"]["policies"][0], {r["preset"]: r for r in
+                    t["rows"]}) for t in guarded]
+        lines += ["The guarded variants on the same episodes (" + ", ".join(
+                      f"`pih sweep configs/sweeps/{policy}.yaml`" for _, policy, _ in columns)
+                  + "; not the default, `CONTACT_FILTER.md` says why):", "",
+                  "| row | contact-filter | " + " | ".join(p for _, p, _ in columns) + " |",
+                  "|---|---|" + "---|" * len(columns)]
+        for r in rows:
+            lines.append(f"| {name(r['preset'])} | {_cell(r)} | " + " | ".join(
+                _cell(by[r["preset"]]) if r["preset"] in by else "–"
+                for _, _, by in columns) + " |")
+        totals = [sum(r["successes"] for r in rows),
+                  *(sum(r["successes"] for r in by.values()) for _, _, by in columns)]
+        lines += ["| total | " + " | ".join(str(t) for t in totals) + " |", "",
+                  "- Rows at the target: " + ", ".join(
+                      f"{policy} {sum(r['success_rate'] >= TARGET_RATE for r in by.values())}"
+                      for policy, by in [("contact-filter", {r["preset"]: r for r in rows}),
+                                         *((p, by) for _, p, by in columns)])
+                  + f" of {len(rows)}.", ""]
     for title, data in (("What each input buys", ablation),
                         ("Off the training draws", extrapolation)):
         if data is None:
