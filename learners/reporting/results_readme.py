@@ -106,25 +106,25 @@ def contact_filter_section(table: dict[str, Any], ablation: dict[str, Any] | Non
                   + (f"below it in {len(below)} of {len(rows)} rows ({', '.join(below)})."
                      if below else f"met in all {len(rows)} rows."), ""]
     if guarded:
-        columns = [(t["spec"]["name"], t["spec"]["policies"][0], {r["preset"]: r for r in
-                    t["rows"]}) for t in guarded]
+        # (policy, its rows by preset): the default first, then each variant's table
+        columns = [("contact-filter", {r["preset"]: r for r in rows}),
+                   *((t["spec"]["policies"][0], {r["preset"]: r for r in t["rows"]})
+                     for t in guarded)]
         lines += ["The guarded variants on the same episodes (" + ", ".join(
-                      f"`pih sweep configs/sweeps/{policy}.yaml`" for _, policy, _ in columns)
+                      f"`pih sweep configs/sweeps/{policy}.yaml`" for policy, _ in columns[1:])
                   + "; not the default, `CONTACT_FILTER.md` says why):", "",
-                  "| row | contact-filter | " + " | ".join(p for _, p, _ in columns) + " |",
-                  "|---|---|" + "---|" * len(columns)]
+                  "| row | " + " | ".join(p for p, _ in columns) + " |",
+                  "|---|" + "---|" * len(columns)]
         for r in rows:
-            lines.append(f"| {name(r['preset'])} | {_cell(r)} | " + " | ".join(
+            lines.append(f"| {name(r['preset'])} | " + " | ".join(
                 _cell(by[r["preset"]]) if r["preset"] in by else "–"
-                for _, _, by in columns) + " |")
-        totals = [sum(r["successes"] for r in rows),
-                  *(sum(r["successes"] for r in by.values()) for _, _, by in columns)]
-        lines += ["| total | " + " | ".join(str(t) for t in totals) + " |", "",
+                for _, by in columns) + " |")
+        lines += ["| total | " + " | ".join(
+                      str(sum(r["successes"] for r in by.values())) for _, by in columns)
+                  + " |", "",
                   "- Rows at the target: " + ", ".join(
                       f"{policy} {sum(r['success_rate'] >= TARGET_RATE for r in by.values())}"
-                      for policy, by in [("contact-filter", {r["preset"]: r for r in rows}),
-                                         *((p, by) for _, p, by in columns)])
-                  + f" of {len(rows)}.", ""]
+                      for policy, by in columns) + f" of {len(rows)}.", ""]
     for title, data in (("What each input buys", ablation),
                         ("Off the training draws", extrapolation)):
         if data is None:

@@ -41,6 +41,7 @@ from peg_env.config import PegInHoleConfig
 EVAL_SEED = 1000
 CURVE_DIR = "curve"
 NOTES_FILE = "rl_notes.md"  # hand-written notes RL.md includes (choices, costs, diagnosis)
+STUDY_FILE = "rl_study.json"  # the study's report in the results folder (`write_rl_report`)
 
 
 def method_name(algo: str, memory: str = "none", history: int = 4) -> str:
@@ -159,8 +160,8 @@ def run_rl_study(out: Path, results: Path, algos: Sequence[str], seeds: Sequence
     for setting in settings.values():  # every input error before the first probe
         setting.check(probes)
     runs: dict[str, dict[str, Any]] = {}
-    kept = _finished_runs(Path(results) / "rl_study.json", probes, eval_every, episodes,
-                          eval_seed, config)
+    report = Path(results) / STUDY_FILE
+    kept = _finished_runs(report, probes, eval_every, episodes, eval_seed, config)
     for (algo, memory, seed), setting in settings.items():
         name = method_name(algo, memory, history)
         path = run_folder(out, algo, seed, memory, history)
@@ -169,7 +170,7 @@ def run_rl_study(out: Path, results: Path, algos: Sequence[str], seeds: Sequence
                 earlier["settings"], sort_keys=True) == json.dumps(setting.to_dict(),
                                                                    sort_keys=True):
             stage(f"rl-study: {name} seed {seed}: finished to {earlier['probes_done']} probes "
-                  f"in {Path(results) / 'rl_study.json'} (no run folder here), taken from it")
+                  f"in {report} (no run folder here), taken from it")
             # a longer run read to this budget: its points and probes up to it, so that a
             # later, longer study does not take a curve cut short for a finished one
             runs.setdefault(name, {})[str(seed)] = {
@@ -260,7 +261,7 @@ def write_rl_report(study: dict[str, Any], results: Path,
             "notes": notes_path.read_text(encoding="utf-8") if notes_path.is_file() else None,
             "gp_file_found": source.is_file(), "thresholds": table,
             "versions": software_versions()}
-    paths = {"json": write_text_atomic(results / "rl_study.json", json.dumps(full, indent=1)),
+    paths = {"json": write_text_atomic(results / STUDY_FILE, json.dumps(full, indent=1)),
              "figure": plot_rl_vs_gp(rl, gp, results / "fig_rl_vs_gp.png"),
              "md": write_text_atomic(results / "RL.md", rl_report(full, source))}
     write_results_readme(results)
