@@ -353,6 +353,12 @@ def fit_filter_command(
              "wrist, where the probes support it (BIC). Off by default until the table is run "
              "with it; on a 100-episode development set under fit 2 it lifted soft-wrist and "
              "cost the randomized row (results/CONTACT_FILTER.md).")] = False,
+    grasp_gain: Annotated[bool, typer.Option(
+        help="Fit how far a flat contact's support follows the tip's shift off the sensor "
+             "axis, along and across the offset, per wrist (the wrist turns under the moment "
+             "and the load moves toward its axis). Off by default: on a 100-episode "
+             "development set it fits the truth better but did not insert more "
+             "(results/CONTACT_FILTER.md, 'grasp-shift's misfit').")] = False,
     config: ConfigOption = None,
     set_: SetOption = None,
 ) -> None:
@@ -367,7 +373,8 @@ def fit_filter_command(
 
     resolved = _config(config, set_)
     typer.echo(f"collecting {probes} probes under the randomized variation ...")
-    model, _ = fit_filter(resolved, probes, seed, grasp_spread=grasp_spread)
+    model, _ = fit_filter(resolved, probes, seed, grasp_spread=grasp_spread,
+                          grasp_gain=grasp_gain)
     out.parent.mkdir(parents=True, exist_ok=True)
     model.save(out)
     fitted = {k: v for k, v in model.to_dict().items() if not k.startswith(("lever", "geom"))}

@@ -47,6 +47,7 @@ from learners.policies.contact_filter import (
 from learners.policies.contact_filter.measurement import (
     LEVER_FLOOR_M,
     direction_log_density,
+    fit_grasp_gain,
     fit_grasp_spread,
     fit_support_spread,
 )
@@ -384,6 +385,35 @@ def test_the_grasp_share_is_off_by_default() -> None:
     option off reproduces that file key for key: checked once, 65 s, not run here.)"""
     assert ContactFilterModel().grasp_spread is False
     assert ContactFilterModel.load(MODEL).flat_grasp_spread_ == [0.0, 0.0]
+
+
+def test_the_grasp_gain_fit_recovers_gains_along_and_across_the_offset() -> None:
+    """Synthetic flat contacts whose support moves by 0.9 of the tip's shift along u and 0.7
+    across it (stiff wrist), 0.6 and 0.1 (soft): the fit returns those gains; a wrist with no
+    flat probes keeps 1, 1; and `support_shift` with the fitted gains gives the residual
+    back, with gains 1 the shift itself, bit for bit."""
+    rng = np.random.default_rng(3)
+    n = 400
+    u = rng.uniform(-0.012, 0.012, (n, 2))
+    shift = rng.uniform(-0.003, 0.003, (n, 2))
+    soft = rng.random(n) < 0.5
+    unit = u / np.hypot(*u.T)[:, None]
+    along = np.einsum("ij,ij->i", shift, unit)[:, None] * unit
+    gains = np.where(soft[:, None, None], [[0.6, 0.1]], [[0.9, 0.7]])[:, 0]
+    residual = gains[:, 0:1] * along + gains[:, 1:2] * (shift - along)
+    fitted = fit_grasp_gain(residual + rng.normal(0, 2e-5, (n, 2)), shift, u, np.ones(n, bool),
+                            soft)
+    np.testing.assert_allclose(fitted, [[0.9, 0.7], [0.6, 0.1]], atol=0.02)
+    assert fit_grasp_gain(residual, shift, u, np.ones(n, bool), np.zeros(n, bool))[1] == [1.0,
+                                                                                         1.0]
+    assert ContactFilterModel().grasp_gain is False  # off by default
+    model = ContactFilterModel.load(MODEL)
+    assert model.grasp_gain_ == [[1.0, 1.0], [1.0, 1.0]]  # a file without the key
+    assert np.array_equal(model.support_shift(shift, u, np.ones(n), soft), shift)
+    model.grasp_gain_ = fitted
+    np.testing.assert_allclose(model.support_shift(shift, u, np.ones(n), soft), residual,
+                               atol=1e-4)
+    np.testing.assert_array_equal(model.support_shift(shift, u, np.zeros(n), soft), shift)
 
 
 def _filter_at(truth: np.ndarray, n: int = 500) -> tuple[ContactFilter, Reading]:

@@ -5,7 +5,10 @@ What would make these fail, and the measured margins (this machine, MuJoCo 3.x):
 - grasp offset r: the sensor moment changes by r × F to 0.1 % (bound 2 %). The test uses a peg
   tilted 2° in the gripper so that it touches the plate at one point: a flat face on a flat
   surface is statically indeterminate, and there the centred and the offset peg split the load
-  differently (measured: 15-30 % of r × F), which says nothing about the sensor.
+  differently (measured: 15-30 % of r × F), which says nothing about the sensor. The split is
+  the wrist's: it turns under the offset force's moment and the flat face's load moves toward
+  its axis; at 10x the rotational stiffness the support moves by >= 0.96 of the offset
+  (`test_a_flat_contacts_support_follows_the_grasp_offset_as_the_wrist_stiffens`).
 - soft wrist: static tilt under an applied moment M equals M/k to < 0.1 % (bound 3 %).
 - tilted hole (3°): a vertical peg resting flat on the plate touches only its uphill edge, so
   the centre of pressure computed from the wrench lies at r·(-cos φ, -sin φ), at the offset and
@@ -374,3 +377,26 @@ def test_distance_to_axis_against_its_closed_form() -> None:
         assert distance_to_axis(point, origin, axis) == pytest.approx(across, abs=1e-15)
     vertical = np.array([0.0, 0.0, 1.0])
     assert distance_to_axis(np.array([0.003, 0.004, -0.005]), np.zeros(3), vertical) == 0.005
+
+
+def test_a_flat_contacts_support_follows_the_grasp_offset_as_the_wrist_stiffens() -> None:
+    """A flat face resting on the plate with the hole under it (tip 4 mm off along y), the peg
+    3 mm off the sensor axis along x: the support point the wrench gives moves by a share of
+    the offset that tends to the whole (the rigid limit, r × F) as the wrist's rotation
+    stiffens. Measured: 0.72 at the default 20,000 N·m/rad, 0.96 at 200,000 (bounds 0.6-0.85
+    and >= 0.93). Why it matters: the contact filter's support model must know the share
+    (`ContactFilterModel(grasp_gain=True)`)."""
+    shares = []
+    for stiffness in (20000.0, 200000.0):
+        moved = []
+        for grasp in ((0.0, 0.0), (0.003, 0.0)):
+            env = PegInHoleEnv(build_config(mode="hover", grasp_offset_m=list(grasp),
+                                            rotational_stiffness_nm_per_rad=stiffness))
+            env.reset(seed=0, options={"offset": (0.0, 0.004)})
+            obs, *_ = env.step(np.zeros(2))
+            wrench = np.asarray(obs[:6], dtype=float)
+            moved.append((-wrench[4] - PEG_LENGTH_M * wrench[0]) / wrench[2])
+            env.close()
+        shares.append((moved[1] - moved[0]) / 0.003)
+    assert 0.6 < shares[0] < 0.85
+    assert shares[1] >= 0.93

@@ -201,9 +201,10 @@ class ContactFilter:
             out += np.where(contact, robust_log_density(err, self.spread * m.height_std_m_,
                                                          m.outlier_fraction_, 1, 1e-3),
                             np.log(m.outlier_fraction_ / 1e-3))
-        support = tip_shift(x[:, 6:8], x[:, 4:6], length) + p.support(m.flat_slope_)
-        err = np.hypot(*(r.support - support).T)
         beta = np.exp(-p.slope / max(m.flat_slope_, 1e-12))
+        support = m.support_shift(tip_shift(x[:, 6:8], x[:, 4:6], length), u, beta,
+                                  x[:, 8]) + p.support(m.flat_slope_)
+        err = np.hypot(*(r.support - support).T)
         # a flat contact's extra spread under the hypothesis' grasp offset (0 without the option)
         flat_grasp = m.flat_grasp_std_m(np.hypot(x[:, 6], x[:, 7]), x[:, 8])
         sigma = self.spread * m.support_std_m(self.config, r.force_n, beta, flat_grasp)
@@ -451,7 +452,9 @@ class ContactFilter:
         p = contact_model(u, x[:, 2:4], x[:, 4:6], geo, self.levers, x[:, 8])
         height = np.where(p.fits, 0.0, p.height) + geo.peg_length_m * np.cos(
             np.hypot(x[:, 4], x[:, 5])) + m.height_offset_m_
-        support = tip_shift(x[:, 6:8], x[:, 4:6], geo.peg_length_m) + p.support(m.flat_slope_)
+        beta = np.exp(-p.slope / max(m.flat_slope_, 1e-12))
+        support = m.support_shift(tip_shift(x[:, 6:8], x[:, 4:6], geo.peg_length_m), u, beta,
+                                  x[:, 8]) + p.support(m.flat_slope_)
         return height, support, np.hypot(u[:, 0], u[:, 1]) < geo.capture_radius_m
 
     def best_target(self, candidates: int, active: bool, safe_radius_m: float

@@ -141,6 +141,10 @@ class ContactFilterModel:
     the grasp offset, per wrist (`fit_grasp_spread`, `flat_grasp_spread_`); off, the shares
     are 0.
 
+    `grasp_gain` (off by default): also fit how far a flat contact's support follows the
+    tip's shift off the sensor axis (`fit_grasp_gain`, `grasp_gain_`, `support_shift`);
+    off, it follows the whole shift.
+
     `reading_direction` (on by default, fit 3): the direction term, in the fit's choice of κ
     and in the filter, reads a support's direction at the reading's own precision
     (`direction_log_density(measured_size=True)`) and the flat lever never falls below
@@ -151,7 +155,9 @@ class ContactFilterModel:
                  outlier_sigmas: float = 4.0, knots: int = 15,
                  kappas: tuple[float, ...] = (0.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0,
                                                10000.0), grasp_spread: bool = False,
-                 reading_direction: bool = True) -> None:
+                 reading_direction: bool = True, grasp_gain: bool = False) -> None:
+        self.grasp_gain = grasp_gain
+        self.grasp_gain_ = [[1.0, 1.0], [1.0, 1.0]]
         self.flat_slopes = flat_slopes
         self.reading_direction = reading_direction
         self.grasp_spread = grasp_spread
@@ -183,6 +189,28 @@ class ContactFilterModel:
         share = np.where(np.asarray(soft) >= 0.5, self.flat_grasp_spread_[1],
                          self.flat_grasp_spread_[0])
         return share * np.asarray(grasp_m)
+
+    def support_shift(self, shift: NDArray[np.float64], u: NDArray[np.float64],
+                      flat: NDArray[np.float64], soft: NDArray[np.float64]
+                      ) -> NDArray[np.float64]:
+        """The support's move (m) under the tip's `shift` off the sensor axis (`tip_shift`),
+        for probes with the tip at `u` over the hole and a flat-contact share `flat` (0-1):
+        on a flat contact, the shift's component along u scaled by the fitted gain
+        `grasp_gain_[wrist][0]` and the component across it by `[1]` (1, 1 unfitted: the
+        whole shift). Why: the wrist turns under the moment of a force off its axis, and a
+        flat face's load then moves toward the axis (statically indeterminate, measured on a
+        3 mm parallel offset: 0.83-0.99 of it along u, 0.69-0.84 across, at |u| = 2-12 mm;
+        10x the rotational stiffness brings both to 0.96 or more). An edge contact is a
+        point: the whole shift."""
+        if self.grasp_gain_ == [[1.0, 1.0], [1.0, 1.0]]:
+            return shift
+        gains = np.where((np.asarray(soft) >= 0.5)[:, None], self.grasp_gain_[1],
+                         self.grasp_gain_[0])
+        unit = _unit(u)
+        along = np.einsum("ij,ij->i", shift, unit)[:, None] * unit
+        across = shift - along
+        flat = np.asarray(flat)[:, None]
+        return shift + flat * ((gains[:, 0:1] - 1.0) * along + (gains[:, 1:2] - 1.0) * across)
 
     def levers(self, geometry: Geometry) -> LeverTable:
         """The fitted flat-contact lever table (fit 3: floored at `LEVER_FLOOR_M`)."""
@@ -223,20 +251,27 @@ class ContactFilterModel:
         self.lever_m_ = np.array(rows)
         prediction = contact_model(u, state[:, 0:2], state[:, 2:4], geometry,
                                    self.levers(geometry), soft)
+        if self.grasp_gain:
+            self.grasp_gain_ = fit_grasp_gain(measured - prediction.centroid[ok], shift, u[ok],
+                                              prediction.slope[ok] == 0, soft[ok] == 1)
         rise = pose[ok, 5] - prediction.height[ok] - length * np.cos(np.hypot(*state[ok, 2:4].T))
         self.height_offset_m_ = float(np.median(rise))
         self.height_std_m_ = float(1.4826 * np.median(np.abs(rise - self.height_offset_m_)))
         sensor = support_sensor_std_m(config, data["wrench"][ok, 2])
         span = 2 * geometry.peg_radius_m
         best = None
+        def moved(flat: float) -> NDArray[np.float64]:
+            beta = np.exp(-prediction.slope[ok] / max(flat, 1e-12))
+            return self.support_shift(shift, u[ok], beta, soft[ok])
+
         for flat in self.flat_slopes:
-            error = np.hypot(*(measured - shift - prediction.support(flat)[ok]).T)
+            error = np.hypot(*(measured - moved(flat) - prediction.support(flat)[ok]).T)
             sigma, outliers, loglik = fit_support_spread(error, sensor, self.outlier_sigmas, span)
             if best is None or loglik > best[0]:
                 best = (loglik, flat, sigma, outliers)
         _, self.flat_slope_, self.support_std_m_, self.outlier_fraction_ = best
         self.outlier_fraction_ = float(np.clip(self.outlier_fraction_, 0.01, 0.3))
-        predicted = shift + prediction.support(self.flat_slope_)[ok]
+        predicted = moved(self.flat_slope_) + prediction.support(self.flat_slope_)[ok]
         # A flat contact's load split is the simulator's (statically indeterminate: a grasp
         # offset changes it, tests/test_variants.py), so its support is read less sharply.
         error = np.hypot(*(measured - predicted).T)
@@ -276,6 +311,8 @@ class ContactFilterModel:
         if self.direction_reads_measured_size_:  # fit 3's rule; absent, a file reads as fit 2
             out["direction_reads_measured_size_"] = True
         out["flat_grasp_spread_"] = [float(v) for v in self.flat_grasp_spread_]
+        if self.grasp_gain_ != [[1.0, 1.0], [1.0, 1.0]]:  # absent: a file reads as unfitted
+            out["grasp_gain_"] = [[float(v) for v in row] for row in self.grasp_gain_]
         out["geometry_m_"] = [float(v) for v in self.geometry_m_]
         out["lever_d_m_"] = [float(v) for v in self.lever_d_m_]
         out["lever_m_"] = self.lever_m_.tolist()
@@ -299,6 +336,8 @@ class ContactFilterModel:
         # the grasp_spread option's key; a model without it is used as fitted (no share)
         model.flat_grasp_spread_ = [float(v) for v in values.get("flat_grasp_spread_",
                                                                  [0.0, 0.0])]
+        model.grasp_gain_ = [[float(v) for v in row]
+                             for row in values.get("grasp_gain_", [[1.0, 1.0], [1.0, 1.0]])]
         model.geometry_m_ = [float(v) for v in values["geometry_m_"]]
         model.lever_d_m_ = np.asarray(values["lever_d_m_"], dtype=float)
         model.lever_m_ = np.asarray(values["lever_m_"], dtype=float)
@@ -307,6 +346,30 @@ class ContactFilterModel:
     @classmethod
     def load(cls, path: str | Path) -> ContactFilterModel:
         return cls.from_dict(json.loads(Path(path).read_text(encoding="utf-8")))
+
+
+def fit_grasp_gain(residual: NDArray[np.float64], shift: NDArray[np.float64],
+                   u: NDArray[np.float64], flat: NDArray[np.bool_], soft: NDArray[np.bool_],
+                   min_probes: int = 10) -> list[list[float]]:
+    """Least-squares gains of the tip's shift off the sensor axis on flat contacts, per
+    wrist (stiff, soft), along and across u: `residual` is the measured support less the
+    contact's own (m, N x 2), `shift` the tip's (m). A wrist with fewer than `min_probes`
+    flat probes whose shift exceeds 0.5 mm keeps gains of 1 (the whole shift)."""
+    unit = _unit(u)
+    along = np.einsum("ij,ij->i", shift, unit)[:, None] * unit
+    across = shift - along
+    gains = []
+    for wrist in (False, True):
+        pick = flat & (soft == wrist) & (np.hypot(*shift.T) > 5e-4)
+        if pick.sum() < min_probes:
+            gains.append([1.0, 1.0])
+            continue
+        row = []
+        for part in (along[pick], across[pick]):
+            norm = float((part * part).sum())
+            row.append(float((residual[pick] * part).sum() / norm) if norm > 0 else 1.0)
+        gains.append(row)
+    return gains
 
 
 def fit_support_spread(error: NDArray[np.float64], sensor: NDArray[np.float64],

@@ -22,13 +22,14 @@ def recipe_config(config: PegInHoleConfig | None = None) -> PegInHoleConfig:
 
 
 def fit_filter(config: PegInHoleConfig | None = None, n_probes: int = 1200, seed: int = 0,
-               grasp_spread: bool = False
+               grasp_spread: bool = False, grasp_gain: bool = False
                ) -> tuple[ContactFilterModel, dict[str, NDArray[np.float64]]]:
     """The whole recipe: collect `n_probes` probes under `recipe_config(config)` and fit
-    (`grasp_spread`: `ContactFilterModel`'s option)."""
+    (`grasp_spread`, `grasp_gain`: `ContactFilterModel`'s options)."""
     recipe = recipe_config(config)
     data = collect_sequences(recipe, n_probes, seed)
-    return ContactFilterModel(grasp_spread=grasp_spread).fit(data, recipe), data
+    model = ContactFilterModel(grasp_spread=grasp_spread, grasp_gain=grasp_gain)
+    return model.fit(data, recipe), data
 
 
 class ContactFilterPolicy:
