@@ -931,7 +931,10 @@ def rl_study_command(
                         *(f"--memory {m}" for m in memories if memories != ["none"]),
                         *([f"--history {history}"] if "stack" in memories else []),
                         "--seeds", *map(str, chosen_seeds), f"--probes {probes}",
-                        f"--eval-every {eval_every}", f"--workers {workers}",
+                        f"--eval-every {eval_every}",
+                        *([f"--episodes {episodes}"] if episodes != 100 else []),
+                        *([f"--eval-seed {eval_seed}"] if eval_seed != 1000 else []),
+                        f"--workers {workers}",
                         f"--contact-model {contact_model}", f"--approach {approach}",
                         *([f"--tuned {tuned}"] if tuned else []),
                         *([f"--sample-efficiency {sample_efficiency}"]
@@ -939,7 +942,8 @@ def rl_study_command(
                         *(f"--hp {p}" for p in hp or []),
                         *([f"--config {config}"] if config else []),
                         *(f"--set {p}" for p in set_ or []),
-                        *([f"--out {out}"] if out != Path("runs/rl") else [])])
+                        *([f"--out {out}"] if out != Path("runs/rl") else []),
+                        *([f"--results {results}"] if results != Path("results") else [])])
     progress = _ProgressBars(leave=False)
     stages = Stages(typer.echo, progress)
     with _command_errors((RLError,), "interrupted; finished checkpoints and evaluations are "
