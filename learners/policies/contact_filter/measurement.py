@@ -260,7 +260,8 @@ class ContactFilterModel:
         sensor = support_sensor_std_m(config, data["wrench"][ok, 2])
         span = 2 * geometry.peg_radius_m
         best = None
-        def moved(flat: float) -> NDArray[np.float64]:
+
+        def moved(flat: float) -> NDArray[np.float64]:  # the support's move under the shift
             beta = np.exp(-prediction.slope[ok] / max(flat, 1e-12))
             return self.support_shift(shift, u[ok], beta, soft[ok])
 
@@ -273,7 +274,8 @@ class ContactFilterModel:
         self.outlier_fraction_ = float(np.clip(self.outlier_fraction_, 0.01, 0.3))
         predicted = moved(self.flat_slope_) + prediction.support(self.flat_slope_)[ok]
         # A flat contact's load split is the simulator's (statically indeterminate: a grasp
-        # offset changes it, tests/test_variants.py), so its support is read less sharply.
+        # offset moves it as the wrist turns, tests/test_variants.py; `grasp_gain` fits the
+        # mean share), so its support is read less sharply.
         error = np.hypot(*(measured - predicted).T)
         flat = prediction.slope[ok] == 0
         self.flat_support_std_m_ = self.support_std_m_
