@@ -384,8 +384,8 @@ def test_a_flat_contacts_support_follows_the_grasp_offset_as_the_wrist_stiffens(
     3 mm off the sensor axis along x: the support point the wrench gives moves by a share of
     the offset that tends to the whole (the rigid limit, r × F) as the wrist's rotation
     stiffens. Measured: 0.72 at the default 20,000 N·m/rad, 0.96 at 200,000 (bounds 0.6-0.85
-    and >= 0.93). Why it matters: the contact filter's support model must know the share
-    (`ContactFilterModel(grasp_gain=True)`)."""
+    and >= 0.93). Why it matters: the contact filter's support model adds the whole offset
+    unless it is fitted with `ContactFilterModel(grasp_gain=True)`."""
     shares = []
     for stiffness in (20000.0, 200000.0):
         moved = []
