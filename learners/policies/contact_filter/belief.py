@@ -201,7 +201,7 @@ class ContactFilter:
             out += np.where(contact, robust_log_density(err, self.spread * m.height_std_m_,
                                                          m.outlier_fraction_, 1, 1e-3),
                             np.log(m.outlier_fraction_ / 1e-3))
-        beta = np.exp(-p.slope / max(m.flat_slope_, 1e-12))
+        beta = p.flat_share(m.flat_slope_)
         support = m.support_shift(tip_shift(x[:, 6:8], x[:, 4:6], length), u, beta,
                                   x[:, 8]) + p.support(m.flat_slope_)
         err = np.hypot(*(r.support - support).T)
@@ -452,7 +452,7 @@ class ContactFilter:
         p = contact_model(u, x[:, 2:4], x[:, 4:6], geo, self.levers, x[:, 8])
         height = np.where(p.fits, 0.0, p.height) + geo.peg_length_m * np.cos(
             np.hypot(x[:, 4], x[:, 5])) + m.height_offset_m_
-        beta = np.exp(-p.slope / max(m.flat_slope_, 1e-12))
+        beta = p.flat_share(m.flat_slope_)
         support = m.support_shift(tip_shift(x[:, 6:8], x[:, 4:6], geo.peg_length_m), u, beta,
                                   x[:, 8]) + p.support(m.flat_slope_)
         return height, support, np.hypot(u[:, 0], u[:, 1]) < geo.capture_radius_m

@@ -48,11 +48,16 @@ class ContactPrediction:
         self.height, self.point, self.centroid = height, point, centroid
         self.slope, self.fits = slope, fits
 
+    def flat_share(self, flat_slope: float) -> NDArray[np.float64]:
+        """How flat each contact counts (0-1): 1 at zero relative slope, falling as the slope
+        passes `flat_slope`."""
+        return np.exp(-self.slope / max(flat_slope, 1e-12))
+
     def support(self, flat_slope: float) -> NDArray[np.float64]:
         """Support point: the point contact, blended toward the flat-contact centroid as the
         relative slope falls below `flat_slope` (why: a near-parallel face is pressed flat
         by the contact's own compliance, and its pressure spreads over the support area)."""
-        beta = np.exp(-self.slope / max(flat_slope, 1e-12))[:, None]
+        beta = self.flat_share(flat_slope)[:, None]
         return beta * self.centroid + (1.0 - beta) * self.point
 
 

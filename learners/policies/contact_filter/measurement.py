@@ -34,6 +34,8 @@ from peg_env.config import PegInHoleConfig
 # default until the table is run with it; a model fitted with it records its shares.
 FIT_VERSION = 3
 LEVER_FLOOR_M = 1e-6  # the flat lever's floor while the hole is under the face (fit 3; m)
+# the grasp gains (along, across) of the stiff and the soft wrist when not fitted: the whole shift
+UNFITTED_GRASP_GAIN = [[1.0, 1.0], [1.0, 1.0]]
 SOFT_WRIST_NM_PER_RAD = 1000.0  # below this a wrist counts as soft (rotates under the moment)
 
 
@@ -157,7 +159,7 @@ class ContactFilterModel:
                                                10000.0), grasp_spread: bool = False,
                  reading_direction: bool = True, grasp_gain: bool = False) -> None:
         self.grasp_gain = grasp_gain
-        self.grasp_gain_ = [[1.0, 1.0], [1.0, 1.0]]
+        self.grasp_gain_ = [row[:] for row in UNFITTED_GRASP_GAIN]
         self.flat_slopes = flat_slopes
         self.reading_direction = reading_direction
         self.grasp_spread = grasp_spread
@@ -202,13 +204,11 @@ class ContactFilterModel:
         3 mm parallel offset: 0.83-0.99 of it along u, 0.69-0.84 across, at |u| = 2-12 mm;
         10x the rotational stiffness brings both to 0.96 or more). An edge contact is a
         point: the whole shift."""
-        if self.grasp_gain_ == [[1.0, 1.0], [1.0, 1.0]]:
+        if self.grasp_gain_ == UNFITTED_GRASP_GAIN:
             return shift
         gains = np.where((np.asarray(soft) >= 0.5)[:, None], self.grasp_gain_[1],
                          self.grasp_gain_[0])
-        unit = _unit(u)
-        along = np.einsum("ij,ij->i", shift, unit)[:, None] * unit
-        across = shift - along
+        along, across = _along_across(shift, u)
         flat = np.asarray(flat)[:, None]
         return shift + flat * ((gains[:, 0:1] - 1.0) * along + (gains[:, 1:2] - 1.0) * across)
 
@@ -262,8 +262,7 @@ class ContactFilterModel:
         best = None
 
         def moved(flat: float) -> NDArray[np.float64]:  # the support's move under the shift
-            beta = np.exp(-prediction.slope[ok] / max(flat, 1e-12))
-            return self.support_shift(shift, u[ok], beta, soft[ok])
+            return self.support_shift(shift, u[ok], prediction.flat_share(flat)[ok], soft[ok])
 
         for flat in self.flat_slopes:
             error = np.hypot(*(measured - moved(flat) - prediction.support(flat)[ok]).T)
@@ -313,7 +312,7 @@ class ContactFilterModel:
         if self.direction_reads_measured_size_:  # fit 3's rule; absent, a file reads as fit 2
             out["direction_reads_measured_size_"] = True
         out["flat_grasp_spread_"] = [float(v) for v in self.flat_grasp_spread_]
-        if self.grasp_gain_ != [[1.0, 1.0], [1.0, 1.0]]:  # absent: a file reads as unfitted
+        if self.grasp_gain_ != UNFITTED_GRASP_GAIN:  # absent: a file reads as unfitted
             out["grasp_gain_"] = [[float(v) for v in row] for row in self.grasp_gain_]
         out["geometry_m_"] = [float(v) for v in self.geometry_m_]
         out["lever_d_m_"] = [float(v) for v in self.lever_d_m_]
@@ -339,7 +338,7 @@ class ContactFilterModel:
         model.flat_grasp_spread_ = [float(v) for v in values.get("flat_grasp_spread_",
                                                                  [0.0, 0.0])]
         model.grasp_gain_ = [[float(v) for v in row]
-                             for row in values.get("grasp_gain_", [[1.0, 1.0], [1.0, 1.0]])]
+                             for row in values.get("grasp_gain_", UNFITTED_GRASP_GAIN)]
         model.geometry_m_ = [float(v) for v in values["geometry_m_"]]
         model.lever_d_m_ = np.asarray(values["lever_d_m_"], dtype=float)
         model.lever_m_ = np.asarray(values["lever_m_"], dtype=float)
@@ -357,14 +356,12 @@ def fit_grasp_gain(residual: NDArray[np.float64], shift: NDArray[np.float64],
     wrist (stiff, soft), along and across u: `residual` is the measured support less the
     contact's own (m, N x 2), `shift` the tip's (m). A wrist with fewer than `min_probes`
     flat probes whose shift exceeds 0.5 mm keeps gains of 1 (the whole shift)."""
-    unit = _unit(u)
-    along = np.einsum("ij,ij->i", shift, unit)[:, None] * unit
-    across = shift - along
+    along, across = _along_across(shift, u)
     gains = []
     for wrist in (False, True):
         pick = flat & (soft == wrist) & (np.hypot(*shift.T) > 5e-4)
         if pick.sum() < min_probes:
-            gains.append([1.0, 1.0])
+            gains.append(list(UNFITTED_GRASP_GAIN[int(wrist)]))
             continue
         row = []
         for part in (along[pick], across[pick]):
@@ -421,6 +418,14 @@ def fit_grasp_spread(error: NDArray[np.float64], grasp_m: NDArray[np.float64],
             best = (total, float(sigma0), (picked[0], picked[1]))
     assert best is not None
     return best[1], best[2]
+
+
+def _along_across(shift: NDArray[np.float64], u: NDArray[np.float64]
+                  ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """`shift` (N, 2) split into its components along and across each row of `u`."""
+    unit = _unit(u)
+    along = np.einsum("ij,ij->i", shift, unit)[:, None] * unit
+    return along, shift - along
 
 
 def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:
