@@ -239,6 +239,23 @@ def test_sac_diagnostics_file_has_the_expected_fields(tmp_path) -> None:
     assert [x["probes"] for x in read_diagnostics(run.path)] == [20, 40]
 
 
+def test_ppo_diagnostics_read_the_gaussian_and_its_start_follows_log_std_init(tmp_path) -> None:
+    from learners.studies.rl_study import read_diagnostics
+
+    default = train_rl(tmp_path / "ppo", 40, RLSettings("ppo", 0, 1, 20, TINY_PPO), TASK)
+    narrow = train_rl(tmp_path / "narrow", 20, RLSettings(
+        "ppo", 0, 1, 20, {**TINY_PPO, "log_std_init": -2.0}), TASK)
+    d = read_diagnostics(default.path)
+    assert [x["probes"] for x in d] == [20, 40] and d[-1]["algo"] == "ppo"
+    # two epochs of a 20-probe rollout barely move the log-std from where it starts
+    assert np.allclose(d[0]["actor"]["std"], 1.0, atol=0.05)
+    assert np.allclose(read_diagnostics(narrow.path)[0]["actor"]["std"], np.exp(-2.0),
+                       atol=0.01)
+    assert d[-1]["rollout"]["probes"] == 20
+    assert 0.0 <= d[-1]["actor"]["mean_outside_box_share"] <= 1.0
+    assert d[-1]["actor"]["mean_abs_p90"] >= 0.0 and "approx_kl" in d[-1]["train"]
+
+
 # -- the search --------------------------------------------------------------------------------
 
 def test_search_writes_trials_and_resumes(tmp_path) -> None:

@@ -26,7 +26,9 @@ Memory (`RLSettings.memory`, issue 23): "none" (the last wrench only, as before)
 
 For SAC every checkpoint also writes `diagnostics/diag_NNNNNNNN.json` (`sac_diagnostics`):
 the critic's Q against the discounted returns observed in the replay buffer, the entropy
-coefficient, the actor's spread and saturation, and what the buffer holds.
+coefficient, the actor's spread and saturation, and what the buffer holds. For memoryless and
+stacked PPO it writes `ppo_diagnostics`: the Gaussian's spread, how far its mean lies outside
+the action box, the value against the returns of the last rollout, and SB3's update statistics.
 
 Training runs in segments that end at multiples of `checkpoint_every` probes (and at the
 requested total). Each segment starts from the same state whether it follows the previous one
@@ -100,9 +102,12 @@ HYPERPARAMETERS: dict[str, dict[str, Any]] = {
 # max_probes_terminal 0: the env's max_probes ending is a truncation, which SB3 bootstraps
 # (the learner values the state as if the episode went on); 1: the learner sees it as the
 # terminal state it is for the task (`MaxProbesTerminal`).
+# log_std_init 0 (PPO): SB3's default, the Gaussian's starting log-std in unit actions (std 1 =
+# ±max_action_m per axis); the final runs' PPO kept it near 1 and drifted out of the action box
+# (results/rl_final/rl_notes.md).
 ADDED_HYPERPARAMETERS: dict[str, dict[str, Any]] = {
     "sac": {"target_entropy": -2.0, "reward_scale": 1.0, "max_probes_terminal": 0},
-    "ppo": {"reward_scale": 1.0, "max_probes_terminal": 0},
+    "ppo": {"reward_scale": 1.0, "max_probes_terminal": 0, "log_std_init": 0.0},
 }
 for _algo, _added in ADDED_HYPERPARAMETERS.items():
     HYPERPARAMETERS[_algo].update(_added)
@@ -329,7 +334,7 @@ def _coerce_hyperparameter(key: str, value: Any, default: Any) -> Any:
             raise RLError(f"{key} must be a non-empty list of positive layer widths, "
                           f"got {value!r}")
         return [int(v) for v in value]
-    if isinstance(default, float) and key == "target_entropy":  # any finite number
+    if isinstance(default, float) and key in ("target_entropy", "log_std_init"):  # any finite
         if isinstance(value, bool) or not isinstance(value, int | float) or \
                 not np.isfinite(value):
             raise RLError(f"{key} must be a finite number, got {value!r}")
@@ -378,6 +383,8 @@ def new_model(settings: RLSettings, env: Any) -> Any:
     policy_kwargs: dict[str, Any] = {"net_arch": list(hp["net_arch"])}
     if settings.memory == "lstm":
         policy_kwargs["lstm_hidden_size"] = hp["lstm_hidden_size"]
+    if settings.algo == "ppo":
+        policy_kwargs["log_std_init"] = hp["log_std_init"]
     common = {"policy": "MlpLstmPolicy" if settings.memory == "lstm" else "MlpPolicy",
               "env": env, "seed": settings.seed, "device": "cpu",
               "verbose": 0, "learning_rate": hp["learning_rate"], "gamma": hp["gamma"],
@@ -574,8 +581,13 @@ def _checkpoint(run: RLRun, model: Any, settings: RLSettings, config: PegInHoleC
     if settings.algo == "sac":
         model.save_replay_buffer(folder / "replay_buffer.pkl")
         _fsync_file(folder / "replay_buffer.pkl")
+        diagnostics: dict[str, Any] | None = sac_diagnostics(model, settings, probes)
+    else:
+        diagnostics = ppo_diagnostics(model, settings, probes) \
+            if settings.memory != "lstm" else None
+    if diagnostics is not None:
         write_text_atomic(run.path / DIAGNOSTICS_DIR / f"diag_{name}.json", json.dumps(
-            sac_diagnostics(model, settings, probes), indent=1, sort_keys=True))
+            diagnostics, indent=1, sort_keys=True))
     run.state["policies"][str(probes)] = _export(run, model, settings, config, probes)
     run.state["probes_done"] = probes
     run.state["checkpoint"] = f"checkpoints/{name}"
@@ -832,3 +844,56 @@ def sac_diagnostics(model: Any, settings: RLSettings, probes: int,
             "buffer": {"all": buffer_stats(np.ones(len(ok), dtype=bool)),
                        "recent": buffer_stats(recent)}}
 
+
+
+# -- PPO diagnostics ---------------------------------------------------------------------------
+
+PPO_LOGGED = ("approx_kl", "clip_fraction", "entropy_loss", "explained_variance", "value_loss",
+              "policy_gradient_loss")
+
+
+def ppo_diagnostics(model: Any, settings: RLSettings, probes: int) -> dict[str, Any]:
+    """What PPO's policy is, at a checkpoint, on the observations of its last rollout (unit
+    actions, [-1, 1] = ±`episode.max_action_m`; returns in env reward units):
+
+    - `actor`: the Gaussian's std per axis, and its mean before the env's clipping: mean and
+      90th percentile of |μ|, and the share of components with |μ| > 1 (outside the action
+      box, where every sample near the mean is clipped to the bound and the outcome no longer
+      depends on μ, so nothing pulls it back);
+    - `value`: the critic's V(s) against the λ-returns PPO trained it on, and their explained
+      variance;
+    - `rollout`: probes, episode starts and insertions in it;
+    - `train`: SB3's statistics of the last update (`PPO_LOGGED`), when its logger kept them.
+
+    Why: the final runs' PPO peaks early and collapses (results/rl_final), and SB3's clipped
+    Gaussian can drift out of the box unseen. Reads the model only: no generator is drawn."""
+    import torch
+
+    hp = settings.resolved()
+    scale = hp["reward_scale"]
+    buf = model.rollout_buffer
+    # (probes, envs, ...) or, once SB3 has trained on it, flattened to (probes × envs, ...)
+    obs = buf.observations.reshape(-1, *buf.obs_shape)
+    with torch.no_grad():
+        dist = model.policy.get_distribution(torch.as_tensor(obs, dtype=torch.float32))
+        mu = dist.distribution.mean.numpy().astype(np.float64)
+        std = dist.distribution.stddev.numpy().astype(np.float64)
+    values = buf.values.reshape(-1).astype(np.float64) / scale
+    returns = buf.returns.reshape(-1).astype(np.float64) / scale
+    spread = float(np.var(returns))
+    explained = None if spread == 0 else float(1.0 - np.var(returns - values) / spread)
+    rewards = buf.rewards.reshape(-1).astype(np.float64) / scale
+    logged = getattr(model.logger, "name_to_value", {}) if model.logger is not None else {}
+    return {"algo": "ppo", "probes": probes, "reward_scale": scale, "gamma": hp["gamma"],
+            "gae_lambda": hp["gae_lambda"], "ent_coef": hp["ent_coef"],
+            "actor": {"std": [float(v) for v in std.mean(axis=0)],
+                      "mean_abs_mean": float(np.abs(mu).mean()),
+                      "mean_abs_p90": float(np.quantile(np.abs(mu), 0.9)),
+                      "mean_outside_box_share": float((np.abs(mu) > 1.0).mean())},
+            "value": {"value_mean": float(values.mean()), "return_mean": float(returns.mean()),
+                      "explained_variance": explained},
+            "rollout": {"probes": int(len(rewards)),
+                        "episode_starts": int(buf.episode_starts.sum()),
+                        "insertions": int((rewards > 0.5).sum())},
+            "train": {k: float(logged[f"train/{k}"]) for k in PPO_LOGGED
+                      if f"train/{k}" in logged}}

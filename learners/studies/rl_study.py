@@ -226,7 +226,8 @@ def _finished_runs(report: Path, probes: int, eval_every: int, episodes: int, ev
 
 
 def read_diagnostics(run_path: Path) -> list[dict[str, Any]]:
-    """The run's SAC diagnostics (`learners.models.rl.sac_diagnostics`), one per checkpoint."""
+    """The run's diagnostics (`learners.models.rl.sac_diagnostics` or `ppo_diagnostics`), one
+    per checkpoint."""
     from learners.models.rl import DIAGNOSTICS_DIR
 
     folder = Path(run_path) / DIAGNOSTICS_DIR
@@ -349,6 +350,7 @@ def rl_report(full: dict[str, Any], source: Path) -> str:
                          f"{p['successes']}/{p['episodes']} | [{p['wilson_low']:.2f}, "
                          f"{p['wilson_high']:.2f}] | {'–' if mean is None else f'{mean:.2f}'} |")
     lines += diagnostics_section(full)
+    lines += ppo_diagnostics_section(full)
     lines += ["", "## Reading it", "",
               "- A training probe is one env step (one GAC probe), for RL as for GP data "
               "collection; evaluation episodes are not counted (choosing a checkpoint by "
@@ -371,7 +373,8 @@ def diagnostics_section(full: dict[str, Any]) -> list[str]:
     rows = []
     for method, runs in full["runs"].items():
         for seed, run in runs.items():
-            diags = {d["probes"]: d for d in run.get("diagnostics") or []}
+            diags = {d["probes"]: d for d in run.get("diagnostics") or []
+                     if d.get("algo", "sac") == "sac"}
             for p in run["points"]:
                 d = diags.get(p["train_probes"])
                 if d is None:
@@ -407,6 +410,46 @@ def diagnostics_section(full: dict[str, Any]) -> list[str]:
             "| run | probes | success | mean return | Q(s0, π(s0)) | Q / return (replay, "
             "recent) | α | actor log-std | actions at bound | train: inserted | "
             "train: failed |", "|---|---|---|---|---|---|---|---|---|---|---|", *rows]
+
+
+def ppo_diagnostics_section(full: dict[str, Any]) -> list[str]:
+    """Per PPO run and evaluated checkpoint: the evaluation's success beside the policy's
+    Gaussian (std, and how much of its mean lies outside the action box) and its critic."""
+    rows = []
+    for method, runs in full["runs"].items():
+        for seed, run in runs.items():
+            diags = {d["probes"]: d for d in run.get("diagnostics") or []
+                     if d.get("algo") == "ppo"}
+            for p in run["points"]:
+                d = diags.get(p["train_probes"])
+                if d is None:
+                    continue
+                a, v = d["actor"], d["value"]
+                ev = v["explained_variance"]
+                kl = d["train"].get("approx_kl")
+                rows.append(
+                    f"| {method} seed {seed} | {p['train_probes']} | "
+                    f"{p['successes']}/{p['episodes']} | "
+                    + " / ".join(f"{x:.2f}" for x in a["std"])
+                    + f" | {a['mean_abs_mean']:.2f} | {a['mean_abs_p90']:.2f} | "
+                    f"{a['mean_outside_box_share']:.2f} | {v['value_mean']:.3f} / "
+                    f"{v['return_mean']:.3f} | {'–' if ev is None else f'{ev:.2f}'} | "
+                    f"{'–' if kl is None else f'{kl:.4f}'} | "
+                    f"{d['rollout']['insertions']}/{d['rollout']['episode_starts']} |")
+    if not rows:
+        return []
+    return ["", "## PPO diagnostics", "",
+            "At every checkpoint (`diagnostics/diag_NNNNNNNN.json`, "
+            "`learners.models.rl.ppo_diagnostics`), on the observations of the last rollout, "
+            "in unit actions (1 = `episode.max_action_m`): the evaluation's success, the "
+            "Gaussian's std per axis, the mean |μ| of its mean before the env clips it, the "
+            "90th percentile of |μ|, the share of components with |μ| > 1 (outside the box), "
+            "the critic's mean V against the mean λ-return (env reward units), their "
+            "explained variance, SB3's approximate KL of the last update, and the rollout's "
+            "insertions of the episodes started in it.", "",
+            "| run | probes | success | std x / y | mean \\|μ\\| | p90 \\|μ\\| | \\|μ\\| > 1 | "
+            "V / return | explained var. | approx. KL | rollout: inserted |",
+            "|---|---|---|---|---|---|---|---|---|---|---|", *rows]
 
 
 def plot_rl_vs_gp(rl: dict[str, dict[int, list[dict[str, Any]]]],
