@@ -104,7 +104,7 @@ HYPERPARAMETERS: dict[str, dict[str, Any]] = {
 # terminal state it is for the task (`MaxProbesTerminal`).
 # log_std_init 0 (PPO): SB3's default, the Gaussian's starting log-std in unit actions (std 1 =
 # ±max_action_m per axis); the final runs' PPO kept it near 1 and drifted out of the action box
-# (results/rl_final/rl_notes.md).
+# (results/rl_ppo_diagnosis/).
 ADDED_HYPERPARAMETERS: dict[str, dict[str, Any]] = {
     "sac": {"target_entropy": -2.0, "reward_scale": 1.0, "max_probes_terminal": 0},
     "ppo": {"reward_scale": 1.0, "max_probes_terminal": 0, "log_std_init": 0.0},
@@ -843,7 +843,6 @@ def sac_diagnostics(model: Any, settings: RLSettings, probes: int,
                       if recent.any() else None},
             "buffer": {"all": buffer_stats(np.ones(len(ok), dtype=bool)),
                        "recent": buffer_stats(recent)}}
-
 
 
 # -- PPO diagnostics ---------------------------------------------------------------------------
