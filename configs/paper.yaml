@@ -79,6 +79,8 @@ episode:
   observe_correction: false  # [bool] append accumulated correction (m) and probe index to the observation
   observe_transient: false  # [bool] append the probe's transient summary (transient_segments mean wrenches, N and N·m) to the observation
   observe_pose: false  # [bool] append the commanded and the measured flange x, y, z at the probe's end (m, world frame) to the observation
+  tilt_action: false  # [bool] append a wrist tilt (rx, ry; rad) to the action: before descending, each probe turns the flange to it about the nominal tip (the robot's tool point), (0, 0) = level; the Cartesian wrist only
+  max_tilt_rad: 0.05  # [rad] bound of each tilt component of the action (tilt_action); > 0
 approach:
   mode: dmp  # [choice] "dmp": follow the DMP from the start; "hover": begin at rest there; one of ('dmp', 'hover')
   demonstration: ''  # [path] CSV/npz demonstration ("" = the one shipped with pih)

@@ -253,6 +253,12 @@ class EpisodeConfig:
                                   "observation")
     observe_pose: bool = key(False, "bool", "append the commanded and the measured flange "
                              "x, y, z at the probe's end (m, world frame) to the observation")
+    tilt_action: bool = key(False, "bool", "append a wrist tilt (rx, ry; rad) to the action: "
+                            "before descending, each probe turns the flange to it about the "
+                            "nominal tip (the robot's tool point), (0, 0) = level; the "
+                            "Cartesian wrist only")
+    max_tilt_rad: float = key(0.05, "rad", "bound of each tilt component of the action "
+                              "(tilt_action)", gt=0)
 
 
 @dataclass(frozen=True)
@@ -355,11 +361,13 @@ EMBODIMENT_KEYS = ("embodiment", "arm_base_xyz_m")
 
 # Keys of the probe stop rules, the transient observation (issue 14), the contact model
 # (issue 10) and the reward's charge for giving up (issue 13): neutral for the physics at their
-# defaults, which reproduce the converged probe on the reference contact; and the embodiment
-# (issue 22), whose default is the Cartesian wrist; see `config_hash`.
+# defaults, which reproduce the converged probe on the reference contact; the embodiment
+# (issue 22), whose default is the Cartesian wrist; and the tilt action (issue 20), off by
+# default; see `config_hash`.
 LATER_KEYS = ([("probe", k) for k in ("stop_rule", "contact_time_s", "contact_window_s",
                                       "transient_segments")]
               + [("episode", "observe_transient"), ("episode", "charge_unused_probes")]
+              + [("episode", "tilt_action"), ("episode", "max_tilt_rad")]
               + [("contact", "model")]
               + [("wrist", k) for k in EMBODIMENT_KEYS])
 
@@ -583,6 +591,9 @@ def _check_relations(c: PegInHoleConfig) -> None:
              a.start_xyz_m, "above the hover pose (z > peg_length_m + hover_height_m)")
     _require(a.start_jitter_m < 0.5 * (a.start_xyz_m[2] - g.peg_length_m),
              "approach.start_jitter_m", a.start_jitter_m, "in [0, half the start height)")
+    _require(not e.tilt_action or w.embodiment == "cartesian", "episode.tilt_action",
+             e.tilt_action, "false with wrist.embodiment 'panda' (the arm's tilt is not "
+             "implemented)")
     _check_variants(c)
 
 

@@ -48,6 +48,18 @@ class PegInHoleEnv(gym.Env):
     The first step of a policy that trusts the estimate is (0, 0). Out-of-bounds actions are
     clipped (`info["action_clipped"]`); NaN/inf actions raise `ValueError`.
 
+    With `episode.tilt_action` (issue 20; the Cartesian wrist only) the action is
+    `Box((-a, -a, -t, -t), (a, a, t, t), (4,))`, t = `episode.max_tilt_rad` (default 0.05 rad),
+    and indices 2-3 are the wrist's tilt (rx, ry; rad, hinge_x then hinge_y) for this probe,
+    absolute, not added to the last: before descending, the flange turns to it about the
+    nominal tip (the tool point, `geometry.peg_length_m` below the flange), so the tool point
+    moves by (dx, dy) only and the flange sits `L sin ry, -L cos ry sin rx` off it. Why: a
+    rocking probe puts the face's lowest edge point where the robot chooses, so whether it drops
+    over the hole tells the hole's side (results/CONTACT_FILTER.md, far starts). A tilted peg
+    meets the plate at its lowest edge point; the wrench is read in the turned sensor frame, and
+    `info["offset"]` and the divergence check follow the tool point. (0, 0) is the level probe
+    of the 2-entry action, bit for bit.
+
     ## Observation space
     The tared wrench at the end of the probe, in the sensor frame (axes aligned with the world;
     z up), as the environment's push on the peg, float32. What "the end" means is the probe's
@@ -195,7 +207,12 @@ class PegInHoleEnv(gym.Env):
         # The fixed grasp's tip shift: the taught pose is the hole's position less this.
         self._taught_shift = self._tip_shift.copy()
         bound = np.float32(c.episode.max_action_m)
-        self.action_space = spaces.Box(-bound, bound, shape=(2,), dtype=np.float32)
+        if c.episode.tilt_action:
+            high = np.array([bound, bound, c.episode.max_tilt_rad, c.episode.max_tilt_rad],
+                            dtype=np.float32)
+            self.action_space = spaces.Box(-high, high, dtype=np.float32)
+        else:
+            self.action_space = spaces.Box(-bound, bound, shape=(2,), dtype=np.float32)
         obs_dim = (6 + 6 * c.probe.transient_segments * c.episode.observe_transient
                    + 3 * c.episode.observe_correction + 6 * c.episode.observe_pose)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(obs_dim,), dtype=np.float32)
@@ -254,11 +271,12 @@ class PegInHoleEnv(gym.Env):
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         self._require_running("step")
-        correction = self._validate_action(action)
+        action = self._validate_action(action)
+        correction, tilt = action[:2], (action[2:] if self.config.episode.tilt_action else None)
 
         def one_probe() -> ProbeResult | None:
             self._retract_if_in_contact()
-            self._move_laterally(correction)
+            self._move_laterally(correction, tilt)
             return None if self._diverged() else self.prober.probe(self.np_random)
 
         return self._run_motion(one_probe)
@@ -363,17 +381,21 @@ class PegInHoleEnv(gym.Env):
         self.prober.move_to(hover, self.np_random)
 
     def _validate_action(self, action: Any) -> NDArray[np.float64]:
+        e = self.config.episode
+        size, what = ((4, "(dx, dy) in metres, (rx, ry) in radians") if e.tilt_action
+                      else (2, "(dx, dy) in metres"))
         try:
             a = np.asarray(action, dtype=float).reshape(-1)
         except (TypeError, ValueError):
-            raise ValueError(f"action must be 2 numbers (dx, dy) in metres, got {action!r}"
-                             ) from None
-        if a.shape != (2,):
-            raise ValueError(f"action must have 2 entries (dx, dy) in metres, got shape "
+            raise ValueError(f"action must be {size} numbers {what}, got {action!r}") from None
+        if a.shape != (size,):
+            raise ValueError(f"action must have {size} entries {what}, got shape "
                              f"{np.shape(action)}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite, got {a}")
-        bound = self.config.episode.max_action_m
+        bound = e.max_action_m
+        if e.tilt_action:
+            bound = np.array([bound, bound, e.max_tilt_rad, e.max_tilt_rad])
         clipped = np.clip(a, -bound, bound)
         self._action_clipped = bool(np.any(clipped != a))
         return clipped
@@ -386,12 +408,28 @@ class PegInHoleEnv(gym.Env):
             target[2] = self.hover_z
             self._timed_move(target, "retract")
 
-    def _move_laterally(self, correction: NDArray[np.float64]) -> None:
+    def _move_laterally(self, correction: NDArray[np.float64],
+                        tilt: NDArray[np.float64] | None = None) -> None:
+        """Move the tool point by `correction` (m); with `tilt` (rad, `episode.tilt_action`)
+        also turn the flange to it about the nominal tip, one motion."""
         self._correction += correction
-        if np.any(correction != 0):
-            target = self.prober.commanded.copy()
-            target[:2] += correction
+        target = self.prober.commanded.copy()
+        target[:2] += correction
+        if tilt is not None:
+            shift = self._tilt_flange_shift(tilt)
+            target[:2] += shift - self._tilt_shift
+            target[3:5] = tilt
+            self._tilt_shift = shift
+        if np.any(correction != 0) or np.any(target != self.prober.commanded):
             self._timed_move(target, "lateral")
+
+    def _tilt_flange_shift(self, tilt: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Where the flange must sit, x y relative to the tool point (the nominal tip, L below
+        the flange), for the wrist turned by hinge_x = rx then hinge_y = ry (m): the tip of
+        R_x(rx) R_y(ry) (0, 0, -L) lies at (-L sin ry, L cos ry sin rx)."""
+        length = self.config.geometry.peg_length_m
+        rx, ry = float(tilt[0]), float(tilt[1])
+        return np.array([length * np.sin(ry), -length * np.cos(ry) * np.sin(rx)])
 
     def _timed_move(self, target: NDArray[np.float64], phase: str) -> None:
         start = self.physics.time_s
@@ -403,7 +441,8 @@ class PegInHoleEnv(gym.Env):
 
     def _offset(self) -> NDArray[np.float64]:
         """Commanded wrist position minus the taught pose, x y (m)."""
-        return self.prober.commanded[:2] - (self._hole_xy - self._taught_shift)
+        return self.prober.commanded[:2] - self._tilt_shift - (self._hole_xy
+                                                                - self._taught_shift)
 
     def _run_motion(self, motion: Callable[[], ProbeResult | None]
                     ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
@@ -513,6 +552,7 @@ class PegInHoleEnv(gym.Env):
         self._hole_xy = np.array(hole_xy, dtype=float)
         self._estimate_xy = np.array(estimate_xy, dtype=float)
         self._correction = np.zeros(2)
+        self._tilt_shift = np.zeros(2)  # the flange off the tool point for the tilt (m)
         self._probes = 0
         self._converged = False
         self._inserted = False
@@ -547,7 +587,8 @@ class PegInHoleEnv(gym.Env):
     def _info(self) -> dict[str, Any]:
         info: dict[str, Any] = {
             "offset": self._offset(),
-            "tip_offset": self.prober.commanded[:2] + self._tip_shift - self._hole_xy,
+            "tip_offset": (self.prober.commanded[:2] - self._tilt_shift + self._tip_shift
+                           - self._hole_xy),
             "probes": self._probes,
             "inserted": self._inserted,
             "converged": self._converged,
