@@ -193,6 +193,21 @@ def test_recurrent_policy_evaluates_deterministically(tmp_path) -> None:
     env.close()
 
 
+def test_a_run_from_before_an_added_config_key_continues(tmp_path) -> None:
+    settings = RLSettings("sac", 0, 1, 20, TINY_SAC)
+    run = train_rl(tmp_path / "old", 20, settings, TASK)
+    state = json.loads((run.path / "state.json").read_text())
+    for key in ("tilt_action", "max_tilt_rad"):  # as written before issue 20 added them
+        del state["config"]["episode"][key]
+    (run.path / "state.json").write_text(json.dumps(state))
+    assert train_rl(tmp_path / "old", 40, settings, TASK).probes_done == 40
+    state = json.loads((run.path / "state.json").read_text())
+    state["config"]["episode"]["max_probes"] = 7  # a key that differs still refuses
+    (run.path / "state.json").write_text(json.dumps(state))
+    with pytest.raises(RLError, match="max_probes"):
+        train_rl(tmp_path / "old", 60, settings, TASK)
+
+
 def test_a_run_from_before_the_added_hyperparameters_continues(tmp_path) -> None:
     settings = RLSettings("sac", 0, 1, 20, TINY_SAC)
     run = train_rl(tmp_path / "old", 20, settings, TASK)

@@ -524,7 +524,10 @@ def _check_same_run(run: RLRun, settings: RLSettings, config: PegInHoleConfig) -
     if isinstance(old.get("hyperparameters"), dict):
         old["hyperparameters"] = {**added, **old["hyperparameters"]}
     differs = [f"{k}={old.get(k)!r} (asked: {new[k]!r})" for k in new if old.get(k) != new[k]]
-    differs += config_differences(run.state["config"], config.to_dict(), skip=())
+    # a config key added since the run started counts as its default (the run's physics)
+    trained = {section: {**keys, **run.state["config"].get(section, {})}
+               for section, keys in PegInHoleConfig().to_dict().items()}
+    differs += config_differences(trained, config.to_dict(), skip=())
     if differs:
         raise RLError(f"{run.path} was trained with {'; '.join(differs)}; rerun with the same "
                       "options to continue it, or choose another --out")
