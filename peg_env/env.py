@@ -17,7 +17,7 @@ from .embodiment import make_physics
 from .physics import SimulationUnstable
 from .probe import Prober, ProbeResult
 from .rendering import SceneRenderer, require_display
-from .scene import grasp_pose, tilt_quat, tilt_vector
+from .scene import grasp_pose, tilt_flange_shift, tilt_quat, tilt_vector
 from .sensor import WRENCH_LABELS as WRENCH_LABELS  # re-exported: its old home
 from .sensor import WrenchSensor
 
@@ -416,20 +416,12 @@ class PegInHoleEnv(gym.Env):
         target = self.prober.commanded.copy()
         target[:2] += correction
         if tilt is not None:
-            shift = self._tilt_flange_shift(tilt)
+            shift = tilt_flange_shift(tilt, self.config.geometry.peg_length_m)
             target[:2] += shift - self._tilt_shift
             target[3:5] = tilt
             self._tilt_shift = shift
         if np.any(correction != 0) or np.any(target != self.prober.commanded):
             self._timed_move(target, "lateral")
-
-    def _tilt_flange_shift(self, tilt: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Where the flange must sit, x y relative to the tool point (the nominal tip, L below
-        the flange), for the wrist turned by hinge_x = rx then hinge_y = ry (m): the tip of
-        R_x(rx) R_y(ry) (0, 0, -L) lies at (-L sin ry, L cos ry sin rx)."""
-        length = self.config.geometry.peg_length_m
-        rx, ry = float(tilt[0]), float(tilt[1])
-        return np.array([length * np.sin(ry), -length * np.cos(ry) * np.sin(rx)])
 
     def _timed_move(self, target: NDArray[np.float64], phase: str) -> None:
         start = self.physics.time_s

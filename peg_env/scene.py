@@ -242,6 +242,14 @@ def tilt_quat(tilt_xy_rad: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.array([math.cos(angle / 2), -ty * s, tx * s, 0.0])
 
 
+def tilt_flange_shift(tilt_rad: NDArray[np.float64], length_m: float) -> NDArray[np.float64]:
+    """Where the flange sits, x y relative to the nominal tip (`length_m` below it), with the
+    wrist turned by hinge_x = rx then hinge_y = ry (rad; `episode.tilt_action`): the tip of
+    R_x(rx) R_y(ry) (0, 0, -L) lies at (-L sin ry, L cos ry sin rx) from the flange (m)."""
+    rx, ry = float(tilt_rad[0]), float(tilt_rad[1])
+    return np.array([length_m * np.sin(ry), -length_m * np.cos(ry) * np.sin(rx)])
+
+
 def tilt_vector(angle_rad: float, direction_rad: float) -> NDArray[np.float64]:
     """The tilt vector α (cos φ, sin φ) of a tilt by α toward azimuth φ (rad)."""
     return angle_rad * np.array([math.cos(direction_rad), math.sin(direction_rad)])

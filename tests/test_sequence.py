@@ -60,6 +60,7 @@ TILT = {"hole_tilt_rad": float(np.radians(2.0)), "hole_tilt_direction_rad": 0.7}
 END_TO_END_EPISODES = 6
 END_TO_END_FILTER_MIN = 5  # measured 6: see the module docstring
 END_TO_END_ONE_WRENCH_MAX = 3  # measured 2
+ROCK_SEPARATION_NATS = 20.0  # the truth's rocking history over its mirror's (measured 31)
 
 
 def _geometry() -> Geometry:
@@ -516,3 +517,42 @@ def test_evaluate_switches_the_pose_on_for_the_filter(tmp_path: Path) -> None:
     got = evaluate_policies(build_config(mode="hover"), ["contact-filter"], episodes=1,
                             model_path=MODEL, workers=1, results=tmp_path)
     assert got.summaries[0]["episodes"] == 1 and got.records[0].probes >= 1
+
+
+def test_rocking_probes_tell_a_grasp_offset_from_its_mirror() -> None:
+    """13 mm from the hole with a 3 mm grasp offset, a level probe's support is explained as
+    well by no offset and the hole on the other side (results/CONTACT_FILTER.md, far starts).
+    Four rocking probes (`episode.tilt_action`, 2°) read by the filter's height model: each
+    explains the truth above the model's outlier floor (measured: heights within 1.5 µm, 11.5
+    nats a reading against a floor of 3.8), and together they put the truth's history at least
+    ROCK_SEPARATION_NATS above the mirror's (measured: 31; the mirror misses each rock's height
+    by 58-76 µm, the offset's confound, and the outlier floor caps each miss at 7.7 nats)."""
+    from learners.policies.contact_filter.measurement import read_probe
+
+    config = build_config("grasp-shift", mode="hover", observe_pose=True, tilt_action=True)
+    env = PegInHoleEnv(config)
+    obs, info = env.reset(seed=0, options={"offset": (-0.0096, -0.0090)})
+    reference = np.asarray(obs[-6:-3], dtype=float)[:2]
+    model = ContactFilterModel.load(MODEL)
+    filt = ContactFilter(model, config, Prior.for_config(config), 10, np.random.default_rng(0))
+    theta, toward = np.radians(2.0), np.arctan2(0.0090, 0.0096)
+    for k in range(5):
+        tilt = (0.0, 0.0) if k == 0 else (-theta * np.sin(toward + k * np.pi / 2),
+                                          theta * np.cos(toward + k * np.pi / 2))
+        obs, _, terminated, truncated, info = env.step((0.0, 0.0, *tilt))
+        assert not (terminated or truncated)
+        filt.readings.append(read_probe(obs, reference, config.geometry.peg_length_m,
+                                        tilt=tilt))
+    truth = np.zeros((1, 10))
+    truth[0, 0:2] = info["offset"]
+    truth[0, 6] = 0.003  # the preset's grasp offset along x, present when the pose was taught
+    mirror = truth.copy()
+    mirror[0, 0] = -truth[0, 0]  # the hole on the other side in x
+    mirror[0, 6] = 0.0  # and no grasp offset
+    rocks = filt.readings[1:]
+    for r in rocks:
+        filt.readings = [r]
+        assert filt.history_loglik(truth)[0] > np.log(model.outlier_fraction_ / 1e-3) + 1.0
+    filt.readings = rocks
+    gap = filt.history_loglik(truth)[0] - filt.history_loglik(mirror)[0]
+    assert gap > ROCK_SEPARATION_NATS

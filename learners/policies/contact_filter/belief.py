@@ -9,7 +9,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from learners.policies.contact_filter.geometry import Geometry, contact_model, tip_shift
+from learners.policies.contact_filter.geometry import (
+    Geometry,
+    contact_model,
+    rock_tilt,
+    rocked_flange_height,
+    tip_shift,
+)
 from learners.policies.contact_filter.measurement import (
     ContactFilterModel,
     Reading,
@@ -182,6 +188,8 @@ class ContactFilter:
         return x[:, 0:2] + x[:, 9:10] * shift
 
     def _reading_loglik(self, x: NDArray[np.float64], r: Reading) -> NDArray[np.float64]:
+        if any(r.tilt):
+            return self._rocked_loglik(x, r)
         m, geo = self.model, self.geometry
         u = self.tip_over_hole(x) + r.moved
         p = contact_model(u, x[:, 2:4], x[:, 4:6], geo, self.levers, x[:, 8])
@@ -215,6 +223,30 @@ class ContactFilter:
             noise = np.hypot(support_noise_m(self.config, r.force_n), beta * flat_grasp)
             out += np.where(contact, m.direction_loglik(r.support, support, noise), 0.0)
         return out
+
+    def _rocked_loglik(self, x: NDArray[np.float64], r: Reading) -> NDArray[np.float64]:
+        """A rocking probe's log-likelihood (`Reading.tilt` not zero): its flange height and
+        whether it inserted, the peg's tilt the grasp's plus the rock's (`rock_tilt`). The
+        support point is not read: the wrench comes in the turned sensor frame, and the
+        contact model's support of a rocked face was not checked against the env (the height
+        was, to 2 µm: results/CONTACT_FILTER.md)."""
+        m, geo = self.model, self.geometry
+        tilt = np.asarray(r.tilt, dtype=float)
+        u = self.tip_over_hole(x) + r.moved
+        p = contact_model(u, x[:, 2:4], x[:, 4:6] + rock_tilt(tilt), geo, self.levers, x[:, 8])
+        d = np.hypot(u[:, 0], u[:, 1])
+        out = np.where(d < geo.capture_radius_m, np.log(m.outlier_fraction_), 0.0)
+        if not self.use_pose or not np.isfinite(r.support).all():
+            return out
+        contact = ~p.fits
+        length = geo.peg_length_m
+        over_tip = rocked_flange_height(tip_shift(x[:, 6:8], x[:, 4:6], length), x[:, 4:6],
+                                        tilt, length)
+        err = np.abs(r.flange_z - np.where(contact, p.height + over_tip + m.height_offset_m_,
+                                           0.0))
+        return out + np.where(contact, robust_log_density(err, self.spread * m.height_std_m_,
+                                                          m.outlier_fraction_, 1, 1e-3),
+                              np.log(m.outlier_fraction_ / 1e-3))
 
     def history_loglik(self, x: NDArray[np.float64], last_power: float = 1.0
                        ) -> NDArray[np.float64]:

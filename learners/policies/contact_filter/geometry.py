@@ -157,6 +157,27 @@ def tip_shift(grasp_offset: NDArray[np.float64], grasp_tilt: NDArray[np.float64]
     return grasp_offset - length_m * np.sin(size) * unit
 
 
+def rock_tilt(tilt_rad: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The tilt a rocking probe (`episode.tilt_action`: hinge_x = rx, then hinge_y = ry; rad)
+    gives the peg, in the grasp tilt's convention (the axis, tip to sensor, leans toward it):
+    (ry, -rx), to first order."""
+    tilt = np.asarray(tilt_rad, dtype=float)
+    return np.stack([tilt[..., 1], -tilt[..., 0]], axis=-1)
+
+
+def rocked_flange_height(tip_xy: NDArray[np.float64], grasp_tilt: NDArray[np.float64],
+                         tilt_rad: NDArray[np.float64], length_m: float) -> NDArray[np.float64]:
+    """The flange's height over the peg tip (m) with the wrist turned by `tilt_rad` (rx, ry):
+    -(R_x(rx) R_y(ry) v)_z for the tip's place in the flange frame v = (t, -L cos|g|), t =
+    `tip_shift`: L cos|g| cos rx cos ry + t_x sin ry cos rx - t_y sin rx. Why the t terms: the
+    robot turns the flange about the nominal tip, and a tip off the sensor axis (a grasp
+    offset) rises or falls by t times the angle (results/CONTACT_FILTER.md, far starts)."""
+    rx, ry = float(tilt_rad[0]), float(tilt_rad[1])
+    level = length_m * np.cos(np.hypot(grasp_tilt[:, 0], grasp_tilt[:, 1]))
+    return (level * np.cos(rx) * np.cos(ry) + tip_xy[:, 0] * np.sin(ry) * np.cos(rx)
+            - tip_xy[:, 1] * np.sin(rx))
+
+
 def variant_state(variant: NDArray[np.float64]) -> NDArray[np.float64]:
     """Hole tilt, grasp tilt and grasp offset vectors (N, 6) from `variant_params` rows."""
     def vec(size: NDArray[np.float64], angle: NDArray[np.float64]) -> NDArray[np.float64]:

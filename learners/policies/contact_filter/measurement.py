@@ -24,6 +24,7 @@ from learners.policies.contact_filter.geometry import (
 )
 from peg_env.atomic_io import write_text_atomic
 from peg_env.config import PegInHoleConfig
+from peg_env.scene import tilt_flange_shift
 
 # The fit's version, in the sweep's model file name (a new fit is a new evaluation): 2 takes
 # the training sensor's share out of the support's spreads (`support_sensor_std_m`); 3 reads a
@@ -50,16 +51,24 @@ class Reading:
     support: NDArray[np.float64]
     inserted: bool
     force_n: float = 0.0
+    tilt: tuple[float, float] = (0.0, 0.0)  # the wrist's tilt for this probe, rx ry (rad)
 
 
 def read_probe(obs: NDArray[np.float32], reference_xy: NDArray[np.float64], lever_m: float,
-               min_force_n: float = 1.0) -> Reading:
-    """The reading of an observation with the pose appended (`episode.observe_pose`)."""
+               min_force_n: float = 1.0, tilt: tuple[float, float] = (0.0, 0.0)) -> Reading:
+    """The reading of an observation with the pose appended (`episode.observe_pose`). `tilt`:
+    the rocking probe's wrist tilt (rx, ry; rad, `episode.tilt_action`), which the robot
+    commanded; `moved` is then the tool point's (the nominal tip's), the flange sitting
+    `tilt_flange_shift` off it."""
     wrench = np.asarray(obs[:6], dtype=float)
     pose = np.asarray(obs[-POSE_SIZE:], dtype=float)
     support = (centre_of_pressure(wrench, lever_m)[0] if wrench[2] >= min_force_n
                else np.full(2, np.nan))
-    return Reading(pose[3:5] - reference_xy, float(pose[5]), support, False, float(wrench[2]))
+    moved = pose[3:5] - reference_xy
+    if any(tilt):
+        moved = moved - tilt_flange_shift(np.asarray(tilt, dtype=float), lever_m)
+    return Reading(moved, float(pose[5]), support, False, float(wrench[2]),
+                   (float(tilt[0]), float(tilt[1])))
 
 
 def support_noise_m(config: PegInHoleConfig, force_n: float) -> float:
