@@ -390,7 +390,8 @@ def evaluate_command(
              "contact-filter-history, its variants with a divergence guard: "
              "contact-filter-guarded, contact-filter-cautious, which also pulls a move "
              "back until safe, and contact-filter-ramped, whose guard loosens as the probes "
-             "run out), "
+             "run out; contact-filter-rocking adds rocking probes, the wrist turned 2 degrees "
+             "about the tip, episode.tilt_action), "
              "oracle (knows where the peg tip is: a ceiling, not a method). Repeatable.")],
     protocol: Annotated[str, typer.Option(
         help="known-location (error U[-R,R]^2 at the nominal hole) or moving-hole (hole in a "

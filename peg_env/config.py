@@ -325,6 +325,8 @@ class PegInHoleConfig:
         payload.pop("sensor")
         payload.pop("approach")
         payload["episode"].pop("observe_pose")  # what the robot reads, not how it probes
+        for name in ("tilt_action", "max_tilt_rad"):  # what it may do: a level probe is the same
+            payload["episode"].pop(name)
         # Keys added after models were first trained count only when set away from their
         # defaults, so a configuration that does not use them keeps the hash it had before
         # they existed (trained models stay valid).
@@ -361,13 +363,11 @@ EMBODIMENT_KEYS = ("embodiment", "arm_base_xyz_m")
 
 # Keys of the probe stop rules, the transient observation (issue 14), the contact model
 # (issue 10) and the reward's charge for giving up (issue 13): neutral for the physics at their
-# defaults, which reproduce the converged probe on the reference contact; the embodiment
-# (issue 22), whose default is the Cartesian wrist; and the tilt action (issue 20), off by
-# default; see `config_hash`.
+# defaults, which reproduce the converged probe on the reference contact; and the embodiment
+# (issue 22), whose default is the Cartesian wrist; see `config_hash`.
 LATER_KEYS = ([("probe", k) for k in ("stop_rule", "contact_time_s", "contact_window_s",
                                       "transient_segments")]
               + [("episode", "observe_transient"), ("episode", "charge_unused_probes")]
-              + [("episode", "tilt_action"), ("episode", "max_tilt_rad")]
               + [("contact", "model")]
               + [("wrist", k) for k in EMBODIMENT_KEYS])
 

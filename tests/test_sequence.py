@@ -556,3 +556,39 @@ def test_rocking_probes_tell_a_grasp_offset_from_its_mirror() -> None:
     filt.readings = rocks
     gap = filt.history_loglik(truth)[0] - filt.history_loglik(mirror)[0]
     assert gap > ROCK_SEPARATION_NATS
+
+
+def test_the_rocking_policy_rocks_from_a_far_start_and_is_deterministic(tmp_path: Path
+                                                                        ) -> None:
+    """From a far start on grasp-shift (13 mm, the hole on the offset's side: the mirror case)
+    the rocking variant spends a probe on a tilt (its action has 4 entries, the last two the
+    tilt), the same under the same seed; `evaluate_policies` switches `tilt_action` on for
+    it."""
+    from learners.evaluation.evaluate import evaluate_policies
+    from learners.policies.core import make_policy
+
+    config = build_config("grasp-shift", mode="hover", observe_pose=True, tilt_action=True)
+    model = ContactFilterModel.load(MODEL)
+
+    def actions() -> list[np.ndarray]:
+        policy = make_policy("contact-filter-rocking", model, config)
+        env = PegInHoleEnv(config)
+        obs, info = env.reset(seed=0, options={"offset": (-0.0096, -0.0090)})
+        policy.reset()
+        out = []
+        for _ in range(3):
+            out.append(policy.act(obs, info))
+            obs, _, terminated, truncated, info = env.step(out[-1])
+            if terminated or truncated:
+                break
+        return out
+
+    first, again = actions(), actions()
+    assert all(a.shape == (4,) for a in first)
+    assert any(np.any(a[2:] != 0) for a in first)
+    for a, b in zip(first, again, strict=True):
+        np.testing.assert_array_equal(a, b)
+    got = evaluate_policies(build_config("grasp-shift", mode="hover"),
+                            ["contact-filter-rocking", "analytic"], episodes=1,
+                            model_path=MODEL, workers=1, results=tmp_path)
+    assert [s["episodes"] for s in got.summaries] == [1, 1]

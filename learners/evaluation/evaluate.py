@@ -147,7 +147,10 @@ def run_episode(env: PegInHoleEnv, policy: Any, protocol: str, episode: int, see
         policy.reset()
         done = False
         while not done:
-            obs, _, terminated, truncated, info = env.step(policy.act(obs, info))
+            action = policy.act(obs, info)
+            if np.size(action) == 2 and env.action_space.shape == (4,):  # tilt_action
+                action = np.concatenate([action, np.zeros(2)])  # level: as without the key
+            obs, _, terminated, truncated, info = env.step(action)
             done = terminated or truncated
     elapsed = info["sim_time"] - approach_time
     return EpisodeRecord(
@@ -541,6 +544,10 @@ def evaluate_policies(config: PegInHoleConfig, policies: Sequence[str],
             and not config.episode.observe_pose:
         # The pose is appended after everything else: the other policies read obs[:6].
         config = config.replace(observe_pose=True)
+    if any(getattr(p, "needs_tilt", False) for p in built.values()) \
+            and not config.episode.tilt_action:
+        # Policies that only move get a level tilt appended (`run_episode`), bit-identical.
+        config = config.replace(tilt_action=True)
     if minari_dataset is not None:
         _check_minari_target(minari_dataset, built)
         if earlier:

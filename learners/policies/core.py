@@ -255,6 +255,11 @@ CONTACT_FILTER_ABLATION = {
     "contact-filter-ramped": {"guard": True, "half_steps": True, "recheck": True,
                               "shrink": True, "risk_plausible": 0.02,
                               "risk_plausible_final": 0.25},
+    # + rocking probes among the candidates (the wrist turned 2° with the tip in place,
+    # `episode.tilt_action`; results/CONTACT_FILTER.md, far starts): not yet measured
+    "contact-filter-rocking": {"guard": True, "half_steps": True, "recheck": True,
+                               "shrink": True, "risk_plausible": 0.02,
+                               "risk_plausible_final": 0.25, "rocking": True},
 }
 POLICY_NAMES = ("lfd", "analytic", "gp-sign", "gp-regression", "gp-transient", "spiral", "rl",
                 *CONTACT_FILTER_ABLATION, "oracle")

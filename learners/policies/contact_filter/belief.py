@@ -45,6 +45,9 @@ SHRINK_SHARES = (1.0, 0.75, 0.5, 0.35, 0.25)
 # read, then rises linearly to `risk_plausible_final` for the episode's last probe.
 RAMP_HOLD_READINGS = 3
 RING_STEPS_M = (0.003, 0.006)  # the lengths of the candidate steps around the tip (m)
+# Rocking probes (`rocking`): the wrist turned by ROCK_RAD so that the face's lowest edge point
+# lies in one of ROCK_DIRECTIONS directions, the tip where it is (`episode.tilt_action`).
+ROCK_RAD, ROCK_DIRECTIONS = float(np.radians(2.0)), 8
 # Half and ring steps only while the posterior of the hole's place is wider than this (m rms;
 # Why: with a narrow one the move to the hole inserts, and a step that promises a split of the
 # nuisances only spends probes); never within REPEAT_GAP_M of an earlier probe.
@@ -152,7 +155,7 @@ class ContactFilter:
                  moves: int = 4, pool: int = 8, spread: float = 1.0, guard: bool = False,
                  half_steps: bool = False, recheck: bool = False, shrink: bool = False,
                  risk_plausible: float = RISK_PLAUSIBLE,
-                 risk_plausible_final: float | None = None) -> None:
+                 risk_plausible_final: float | None = None, rocking: bool = False) -> None:
         if risk_plausible_final is not None and not guard:
             raise ValueError("risk_plausible_final loosens the plausible-set guard: it needs "
                              "guard=True")
@@ -165,6 +168,8 @@ class ContactFilter:
         self.guard, self.half_steps = guard, half_steps
         self.shrink, self.risk_plausible = shrink, risk_plausible
         self.risk_plausible_final = risk_plausible_final
+        self.rocking = rocking
+        self.last_tilt = np.zeros(2)  # the tilt of the probe `best_target` chose (rad)
         geometry = self.geometry = Geometry.from_config(config)
         self.levers = model.levers(geometry)
         self.rng, self.use_pose, self.moves, self.pool = rng, use_pose, moves, pool
@@ -475,12 +480,23 @@ class ContactFilter:
                 np.where(accept[:, None], proposal_free, free),
                 np.where(accept, new_prev, previous), np.where(accept, new_inc, increment))
 
-    def predict(self, x: NDArray[np.float64], moved: NDArray[np.float64]
+    def predict(self, x: NDArray[np.float64], moved: NDArray[np.float64],
+                tilt: NDArray[np.float64] | None = None
                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
         """Each particle's reading of a probe with the tip moved by `moved` (m) from the
-        reset's commanded pose: flange height (m), support point (m) and inserted."""
+        reset's commanded pose: flange height (m), support point (m) and inserted. With a
+        rocking `tilt` (rx, ry; rad) the support is not modelled (`_rocked_loglik`): zero."""
         m, geo = self.model, self.geometry
         u = self.tip_over_hole(x) + moved
+        if tilt is not None and np.any(tilt != 0):
+            length = geo.peg_length_m
+            p = contact_model(u, x[:, 2:4], x[:, 4:6] + rock_tilt(tilt), geo, self.levers,
+                              x[:, 8])
+            height = np.where(p.fits, 0.0, p.height) + rocked_flange_height(
+                tip_shift(x[:, 6:8], x[:, 4:6], length), x[:, 4:6], tilt, length) \
+                + m.height_offset_m_
+            return (height, np.zeros((len(x), 2)),
+                    np.hypot(u[:, 0], u[:, 1]) < geo.capture_radius_m)
         p = contact_model(u, x[:, 2:4], x[:, 4:6], geo, self.levers, x[:, 8])
         height = np.where(p.fits, 0.0, p.height) + geo.peg_length_m * np.cos(
             np.hypot(x[:, 4], x[:, 5])) + m.height_offset_m_
@@ -536,6 +552,11 @@ class ContactFilter:
             probed = np.array([r.moved for r in self.readings])
             gap = np.hypot(*(extra[:, None, :] - probed[None]).transpose(2, 0, 1)).min(axis=1)
             holes = np.vstack([holes, extra[gap > REPEAT_GAP_M]])
+        tilts = np.zeros_like(holes)
+        if self.rocking and self.hole_spread() > WIDE_POSTERIOR_M:
+            rocks = self._rock_tilts()
+            holes = np.vstack([holes, np.repeat(self.readings[-1].moved[None], len(rocks), 0)])
+            tilts = np.vstack([tilts, rocks])
         plausible_o, plausible_w = self.plausible_offsets() if self.guard else (None, None)
         self.last_plausible = (plausible_o, plausible_w)
         scale_h = 3.0 * self.model.height_std_m_
@@ -544,7 +565,8 @@ class ContactFilter:
         safest, lowest, safest_risks = mean, np.inf, (0.0, 0.0)
         limit = self.guard_limit()
         prior_o = self._prior_offsets
-        for t in holes:
+        best_tilt = np.zeros(2)
+        for t, tilt in zip(holes, tilts, strict=True):
             risk_post = _share_past(sub[:, 0:2], t, safe_radius_m)
             risk_prior = (_share_past(prior_o, t, safe_radius_m) if plausible_o is None
                           else _share_past(plausible_o, t, safe_radius_m, plausible_w))
@@ -553,7 +575,7 @@ class ContactFilter:
                                                                           risk_prior)
             if risk_post > RISK_POSTERIOR or risk_prior > limit:
                 continue
-            height, support, inserted = self.predict(sub, t)
+            height, support, inserted = self.predict(sub, t, tilt)
             y = np.column_stack([height / scale_h, support / scale_c])
             if not self.use_pose:
                 y = y[:, 1:]
@@ -566,9 +588,26 @@ class ContactFilter:
             score = float(np.mean(np.where(inserted, 0.0, spread)))
             if score < best_score:
                 best, best_score, best_risks = t, score, (risk_post, risk_prior)
+                best_tilt = tilt
         self.last_risks = safest_risks if best is None else best_risks
+        self.last_tilt = best_tilt if best is not None else np.zeros(2)
         target = safest if best is None else best
+        if np.any(self.last_tilt != 0):
+            return target  # a rocking probe where the tip is: nothing to pull back
         return self._shrunk(target, safe_radius_m) if self.shrink else target
+
+    def _rock_tilts(self) -> NDArray[np.float64]:
+        """The rocking probes' tilts (rx, ry; rad) not yet read at the tip's place: the face's
+        lowest edge point toward each of `ROCK_DIRECTIONS` azimuths (`rock_tilt`'s inverse).
+        Why: 10 mm or more from the hole one wrench cannot tell a grasp offset from the face
+        overhanging the hole on the other side; the edge point dipping over the hole can."""
+        here = self.readings[-1].moved
+        angles = np.arange(ROCK_DIRECTIONS) * 2 * np.pi / ROCK_DIRECTIONS
+        tilts = ROCK_RAD * np.column_stack([-np.sin(angles), np.cos(angles)])
+        done = [np.asarray(r.tilt) for r in self.readings
+                if np.any(np.asarray(r.tilt) != 0) and np.hypot(*(r.moved - here)) <= REPEAT_GAP_M]
+        fresh = [t for t in tilts if not any(np.allclose(t, d, atol=1e-9) for d in done)]
+        return np.array(fresh).reshape(-1, 2)
 
     def _shrunk(self, target: NDArray[np.float64], safe_radius_m: float
                 ) -> NDArray[np.float64]:

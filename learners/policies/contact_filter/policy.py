@@ -12,6 +12,7 @@ from learners.policies.contact_filter.belief import RISK_PLAUSIBLE, ContactFilte
 from learners.policies.contact_filter.geometry import Geometry
 from learners.policies.contact_filter.measurement import ContactFilterModel, read_probe
 from peg_env.config import PegInHoleConfig, at_cad_geometry, build_config
+from peg_env.scene import tilt_flange_shift
 
 
 def recipe_config(config: PegInHoleConfig | None = None) -> PegInHoleConfig:
@@ -40,7 +41,9 @@ class ContactFilterPolicy:
     Ablation switches (issue 20): `use_pose` (the contact height), `use_history` (False: the
     posterior from the last probe alone, as a one-wrench reader), `active`; the divergence
     guard's options (`guard`, `half_steps`, `recheck`, `shrink`, `risk_plausible`,
-    `risk_plausible_final`: `ContactFilter`). Deterministic: the
+    `risk_plausible_final`: `ContactFilter`); `rocking`: rocking probes among the candidates
+    (`episode.tilt_action`, which `evaluate_policies` switches on for it: the action is then
+    (dx, dy, rx, ry)). Deterministic: the
     particles are drawn from `seed` at every `reset`. Reads `obs[:6]` (the wrench) and
     `obs[-6:]` (the pose, `episode.observe_pose`); nothing from `info`."""
 
@@ -53,8 +56,9 @@ class ContactFilterPolicy:
                  candidates: int = 40, prior_margin: float = 1.5, spread: float = 1.0,
                  guard: bool = False, half_steps: bool = False, recheck: bool = False,
                  shrink: bool = False, risk_plausible: float = RISK_PLAUSIBLE,
-                 risk_plausible_final: float | None = None) -> None:
+                 risk_plausible_final: float | None = None, rocking: bool = False) -> None:
         self.guard, self.half_steps, self.recheck = guard, half_steps, recheck
+        self.rocking = self.needs_tilt = rocking
         self.shrink, self.risk_plausible = shrink, risk_plausible
         self.risk_plausible_final = risk_plausible_final
         self.model = model
@@ -81,6 +85,7 @@ class ContactFilterPolicy:
     def reset(self) -> None:
         self._rng = np.random.default_rng(self.seed)
         self._reference: NDArray[np.float64] | None = None
+        self._tilt = np.zeros(2)  # the wrist's tilt for the probe just read (rad)
         self.filter = self._new_filter()
 
     def _new_filter(self) -> ContactFilter:
@@ -89,14 +94,16 @@ class ContactFilterPolicy:
                              guard=self.guard, half_steps=self.half_steps,
                              recheck=self.recheck, shrink=self.shrink,
                              risk_plausible=self.risk_plausible,
-                             risk_plausible_final=self.risk_plausible_final)
+                             risk_plausible_final=self.risk_plausible_final,
+                             rocking=self.rocking)
 
     def act(self, obs: NDArray[np.float32], info: dict[str, Any]) -> NDArray[np.float64]:
         pose = np.asarray(obs[-POSE_SIZE:], dtype=float)
         if self._reference is None:  # the reset's hover pose: probe at the estimate first
             self._reference = pose[0:2].copy()
-            return np.zeros(2)
-        reading = read_probe(obs, self._reference, self.geometry.peg_length_m)
+            return np.zeros(4 if self.rocking else 2)
+        length = self.geometry.peg_length_m
+        reading = read_probe(obs, self._reference, length, tilt=tuple(self._tilt))
         if not self.use_history:
             self.filter = self._new_filter()
         self.filter.update(reading)
@@ -107,4 +114,9 @@ class ContactFilterPolicy:
         if size > limit:  # never command past the divergence limit around the estimate
             target *= limit / size
         bound = self.config.episode.max_action_m
-        return np.clip(self._reference + target - pose[0:2], -bound, bound)
+        tool = pose[0:2] - (tilt_flange_shift(self._tilt, length) if self.rocking else 0.0)
+        move = np.clip(self._reference + target - tool, -bound, bound)
+        if not self.rocking:
+            return move
+        self._tilt = self.filter.last_tilt.copy()
+        return np.concatenate([move, self._tilt])
