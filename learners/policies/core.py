@@ -256,7 +256,8 @@ CONTACT_FILTER_ABLATION = {
                               "shrink": True, "risk_plausible": 0.02,
                               "risk_plausible_final": 0.25},
     # + rocking probes among the candidates (the wrist turned 2° with the tip in place,
-    # `episode.tilt_action`; results/CONTACT_FILTER.md, far starts): not yet measured
+    # `episode.tilt_action`; results/CONTACT_FILTER.md, far starts): on a development set
+    # within noise of the ramped policy, not the default
     "contact-filter-rocking": {"guard": True, "half_steps": True, "recheck": True,
                                "shrink": True, "risk_plausible": 0.02,
                                "risk_plausible_final": 0.25, "rocking": True},
