@@ -416,10 +416,9 @@ class PegInHoleEnv(gym.Env):
         target = self.prober.commanded.copy()
         target[:2] += correction
         if tilt is not None:
-            shift = tilt_flange_shift(tilt, self.config.geometry.peg_length_m)
-            target[:2] += shift - self._tilt_shift
+            length = self.config.geometry.peg_length_m
+            target[:2] += tilt_flange_shift(tilt, length) - tilt_flange_shift(target[3:5], length)
             target[3:5] = tilt
-            self._tilt_shift = shift
         if np.any(correction != 0) or np.any(target != self.prober.commanded):
             self._timed_move(target, "lateral")
 
@@ -432,9 +431,17 @@ class PegInHoleEnv(gym.Env):
         return bool(np.linalg.norm(self._offset()) > self.config.episode.divergence_limit_m)
 
     def _offset(self) -> NDArray[np.float64]:
-        """Commanded wrist position minus the taught pose, x y (m)."""
-        return self.prober.commanded[:2] - self._tilt_shift - (self._hole_xy
-                                                                - self._taught_shift)
+        """Commanded tool point minus the taught pose, x y (m)."""
+        return self._commanded_tool_xy() - (self._hole_xy - self._taught_shift)
+
+    def _commanded_tool_xy(self) -> NDArray[np.float64]:
+        """The commanded tool point (the nominal tip), x y (m): the commanded flange, less the
+        shift its commanded tilt puts it at (`episode.tilt_action`; without it, the flange)."""
+        commanded = self.prober.commanded
+        if not self.config.episode.tilt_action:
+            return commanded[:2]
+        return commanded[:2] - tilt_flange_shift(commanded[3:5],
+                                                 self.config.geometry.peg_length_m)
 
     def _run_motion(self, motion: Callable[[], ProbeResult | None]
                     ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
@@ -544,7 +551,6 @@ class PegInHoleEnv(gym.Env):
         self._hole_xy = np.array(hole_xy, dtype=float)
         self._estimate_xy = np.array(estimate_xy, dtype=float)
         self._correction = np.zeros(2)
-        self._tilt_shift = np.zeros(2)  # the flange off the tool point for the tilt (m)
         self._probes = 0
         self._converged = False
         self._inserted = False
@@ -579,8 +585,7 @@ class PegInHoleEnv(gym.Env):
     def _info(self) -> dict[str, Any]:
         info: dict[str, Any] = {
             "offset": self._offset(),
-            "tip_offset": (self.prober.commanded[:2] - self._tilt_shift + self._tip_shift
-                           - self._hole_xy),
+            "tip_offset": self._commanded_tool_xy() + self._tip_shift - self._hole_xy,
             "probes": self._probes,
             "inserted": self._inserted,
             "converged": self._converged,
