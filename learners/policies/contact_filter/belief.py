@@ -193,11 +193,15 @@ class ContactFilter:
         return x[:, 0:2] + x[:, 9:10] * shift
 
     def _reading_loglik(self, x: NDArray[np.float64], r: Reading) -> NDArray[np.float64]:
-        if any(r.tilt):
-            return self._rocked_loglik(x, r)
+        """One reading's log-likelihood under each particle. A rocking probe (`Reading.tilt`
+        not zero) tilts the peg by the grasp's tilt plus the rock's (`rock_tilt`) and is read
+        by its height and whether it inserted only: its wrench comes in the turned sensor
+        frame, and the contact model's support of a rocked face was not checked against the
+        env (the height was, to 2 µm: results/CONTACT_FILTER.md)."""
         m, geo = self.model, self.geometry
+        tilt = np.asarray(r.tilt, dtype=float) if any(r.tilt) else None
         u = self.tip_over_hole(x) + r.moved
-        p = contact_model(u, x[:, 2:4], x[:, 4:6], geo, self.levers, x[:, 8])
+        p = contact_model(u, x[:, 2:4], self._peg_tilt(x, tilt), geo, self.levers, x[:, 8])
         d = np.hypot(u[:, 0], u[:, 1])
         # A probe that did not insert: the tip was not within the capture radius, unless it
         # jammed (the outlier fraction); one that inserted ends the episode, never read here.
@@ -208,12 +212,13 @@ class ContactFilter:
         span = 2 * geo.peg_radius_m
         length = geo.peg_length_m
         if self.use_pose:
-            predicted = (p.height + length * np.cos(np.hypot(x[:, 4], x[:, 5]))
-                         + m.height_offset_m_)
+            predicted = p.height + self._flange_over_tip(x, tilt) + m.height_offset_m_
             err = np.abs(r.flange_z - np.where(contact, predicted, 0.0))
             out += np.where(contact, robust_log_density(err, self.spread * m.height_std_m_,
                                                          m.outlier_fraction_, 1, 1e-3),
                             np.log(m.outlier_fraction_ / 1e-3))
+        if tilt is not None:
+            return out
         beta = p.flat_share(m.flat_slope_)
         support = m.support_shift(tip_shift(x[:, 6:8], x[:, 4:6], length), u, beta,
                                   x[:, 8]) + p.support(m.flat_slope_)
@@ -229,29 +234,21 @@ class ContactFilter:
             out += np.where(contact, m.direction_loglik(r.support, support, noise), 0.0)
         return out
 
-    def _rocked_loglik(self, x: NDArray[np.float64], r: Reading) -> NDArray[np.float64]:
-        """A rocking probe's log-likelihood (`Reading.tilt` not zero): its flange height and
-        whether it inserted, the peg's tilt the grasp's plus the rock's (`rock_tilt`). The
-        support point is not read: the wrench comes in the turned sensor frame, and the
-        contact model's support of a rocked face was not checked against the env (the height
-        was, to 2 µm: results/CONTACT_FILTER.md)."""
-        m, geo = self.model, self.geometry
-        tilt = np.asarray(r.tilt, dtype=float)
-        u = self.tip_over_hole(x) + r.moved
-        p = contact_model(u, x[:, 2:4], x[:, 4:6] + rock_tilt(tilt), geo, self.levers, x[:, 8])
-        d = np.hypot(u[:, 0], u[:, 1])
-        out = np.where(d < geo.capture_radius_m, np.log(m.outlier_fraction_), 0.0)
-        if not self.use_pose or not np.isfinite(r.support).all():
-            return out
-        contact = ~p.fits
-        length = geo.peg_length_m
-        over_tip = rocked_flange_height(tip_shift(x[:, 6:8], x[:, 4:6], length), x[:, 4:6],
-                                        tilt, length)
-        err = np.abs(r.flange_z - np.where(contact, p.height + over_tip + m.height_offset_m_,
-                                           0.0))
-        return out + np.where(contact, robust_log_density(err, self.spread * m.height_std_m_,
-                                                          m.outlier_fraction_, 1, 1e-3),
-                              np.log(m.outlier_fraction_ / 1e-3))
+    @staticmethod
+    def _peg_tilt(x: NDArray[np.float64], tilt: NDArray[np.float64] | None
+                  ) -> NDArray[np.float64]:
+        """The peg's tilt in each particle: the grasp's, plus a rocking probe's (`tilt`)."""
+        return x[:, 4:6] if tilt is None else x[:, 4:6] + rock_tilt(tilt)
+
+    def _flange_over_tip(self, x: NDArray[np.float64], tilt: NDArray[np.float64] | None
+                         ) -> NDArray[np.float64]:
+        """The flange's height over the peg tip in each particle (m): L cos|g| level, or
+        `rocked_flange_height` under a rocking probe's `tilt`."""
+        length = self.geometry.peg_length_m
+        if tilt is None:
+            return length * np.cos(np.hypot(x[:, 4], x[:, 5]))
+        return rocked_flange_height(tip_shift(x[:, 6:8], x[:, 4:6], length), x[:, 4:6], tilt,
+                                    length)
 
     def history_loglik(self, x: NDArray[np.float64], last_power: float = 1.0
                        ) -> NDArray[np.float64]:
@@ -485,21 +482,17 @@ class ContactFilter:
                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
         """Each particle's reading of a probe with the tip moved by `moved` (m) from the
         reset's commanded pose: flange height (m), support point (m) and inserted. With a
-        rocking `tilt` (rx, ry; rad) the support is not modelled (`_rocked_loglik`): zero."""
+        rocking `tilt` (rx, ry; rad) the support is not modelled (`_reading_loglik`): zero."""
         m, geo = self.model, self.geometry
         u = self.tip_over_hole(x) + moved
-        if tilt is not None and np.any(tilt != 0):
-            length = geo.peg_length_m
-            p = contact_model(u, x[:, 2:4], x[:, 4:6] + rock_tilt(tilt), geo, self.levers,
-                              x[:, 8])
-            height = np.where(p.fits, 0.0, p.height) + rocked_flange_height(
-                tip_shift(x[:, 6:8], x[:, 4:6], length), x[:, 4:6], tilt, length) \
-                + m.height_offset_m_
+        if tilt is not None and not np.any(tilt != 0):
+            tilt = None
+        p = contact_model(u, x[:, 2:4], self._peg_tilt(x, tilt), geo, self.levers, x[:, 8])
+        height = (np.where(p.fits, 0.0, p.height) + self._flange_over_tip(x, tilt)
+                  + m.height_offset_m_)
+        if tilt is not None:
             return (height, np.zeros((len(x), 2)),
                     np.hypot(u[:, 0], u[:, 1]) < geo.capture_radius_m)
-        p = contact_model(u, x[:, 2:4], x[:, 4:6], geo, self.levers, x[:, 8])
-        height = np.where(p.fits, 0.0, p.height) + geo.peg_length_m * np.cos(
-            np.hypot(x[:, 4], x[:, 5])) + m.height_offset_m_
         beta = p.flat_share(m.flat_slope_)
         support = m.support_shift(tip_shift(x[:, 6:8], x[:, 4:6], geo.peg_length_m), u, beta,
                                   x[:, 8]) + p.support(m.flat_slope_)
