@@ -25,7 +25,7 @@ configs/sweeps/sample-efficiency.yaml`), and tabulates the probes each method ne
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -366,33 +366,39 @@ def rl_report(full: dict[str, Any], source: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _diagnosed_points(full: dict[str, Any], algo: str
+                      ) -> Iterator[tuple[str, str, dict[str, Any], dict[str, Any]]]:
+    """(method, seed, evaluated point, its checkpoint's diagnostics) for every evaluated
+    checkpoint that has diagnostics of `algo` ("sac": files without an "algo" key too)."""
+    for method, runs in full["runs"].items():
+        for seed, run in runs.items():
+            diags = {d["probes"]: d for d in run.get("diagnostics") or []
+                     if d.get("algo", "sac") == algo}
+            for p in run["points"]:
+                if p["train_probes"] in diags:
+                    yield method, seed, p, diags[p["train_probes"]]
+
+
 def diagnostics_section(full: dict[str, Any]) -> list[str]:
     """Per SAC run and evaluated checkpoint: the evaluation's success and mean return beside
     what the critic believes (Q at the episodes' start, bias on the last interval's replay),
     the entropy coefficient, the actor's saturation and what the buffer holds."""
     rows = []
-    for method, runs in full["runs"].items():
-        for seed, run in runs.items():
-            diags = {d["probes"]: d for d in run.get("diagnostics") or []
-                     if d.get("algo", "sac") == "sac"}
-            for p in run["points"]:
-                d = diags.get(p["train_probes"])
-                if d is None:
-                    continue
-                q0 = (d["q_start"]["q_deterministic"] or [None])[0]
-                recent = d["q_replay"]["recent"]
-                ret = p.get("mean_return")
-                rows.append(
-                    f"| {method} seed {seed} | {p['train_probes']} | "
-                    f"{p['successes']}/{p['episodes']} | "
-                    f"{'–' if ret is None else f'{ret:.3f}'} | "
-                    f"{'–' if q0 is None else f'{q0:.3f}'} | "
-                    + (f"{recent['q_mean']:.3f} / {recent['return_mean']:.3f}"
-                       if recent.get("n") else "–")
-                    + f" | {d['ent_coef']:.3g} | {d['actor']['log_std_mean']:.2f} | "
-                    f"{d['actor']['deterministic_at_bound_share']:.2f} | "
-                    f"{d['buffer']['recent']['success_share_of_ended']:.2f} | "
-                    f"{d['buffer']['recent']['terminal_failure_share_of_ended']:.2f} |")
+    for method, seed, p, d in _diagnosed_points(full, "sac"):
+        q0 = (d["q_start"]["q_deterministic"] or [None])[0]
+        recent = d["q_replay"]["recent"]
+        ret = p.get("mean_return")
+        rows.append(
+            f"| {method} seed {seed} | {p['train_probes']} | "
+            f"{p['successes']}/{p['episodes']} | "
+            f"{'–' if ret is None else f'{ret:.3f}'} | "
+            f"{'–' if q0 is None else f'{q0:.3f}'} | "
+            + (f"{recent['q_mean']:.3f} / {recent['return_mean']:.3f}"
+               if recent.get("n") else "–")
+            + f" | {d['ent_coef']:.3g} | {d['actor']['log_std_mean']:.2f} | "
+            f"{d['actor']['deterministic_at_bound_share']:.2f} | "
+            f"{d['buffer']['recent']['success_share_of_ended']:.2f} | "
+            f"{d['buffer']['recent']['terminal_failure_share_of_ended']:.2f} |")
     if not rows:
         return []
     return ["", "## SAC diagnostics", "",
@@ -416,26 +422,19 @@ def ppo_diagnostics_section(full: dict[str, Any]) -> list[str]:
     """Per PPO run and evaluated checkpoint: the evaluation's success beside the policy's
     Gaussian (std, and how much of its mean lies outside the action box) and its critic."""
     rows = []
-    for method, runs in full["runs"].items():
-        for seed, run in runs.items():
-            diags = {d["probes"]: d for d in run.get("diagnostics") or []
-                     if d.get("algo") == "ppo"}
-            for p in run["points"]:
-                d = diags.get(p["train_probes"])
-                if d is None:
-                    continue
-                a, v = d["actor"], d["value"]
-                ev = v["explained_variance"]
-                kl = d["train"].get("approx_kl")
-                rows.append(
-                    f"| {method} seed {seed} | {p['train_probes']} | "
-                    f"{p['successes']}/{p['episodes']} | "
-                    + " / ".join(f"{x:.2f}" for x in a["std"])
-                    + f" | {a['mean_abs_mean']:.2f} | {a['mean_abs_p90']:.2f} | "
-                    f"{a['mean_outside_box_share']:.2f} | {v['value_mean']:.3f} / "
-                    f"{v['return_mean']:.3f} | {'–' if ev is None else f'{ev:.2f}'} | "
-                    f"{'–' if kl is None else f'{kl:.4f}'} | "
-                    f"{d['rollout']['insertions']}/{d['rollout']['episode_starts']} |")
+    for method, seed, p, d in _diagnosed_points(full, "ppo"):
+        a, v = d["actor"], d["value"]
+        ev = v["explained_variance"]
+        kl = d["train"].get("approx_kl")
+        rows.append(
+            f"| {method} seed {seed} | {p['train_probes']} | "
+            f"{p['successes']}/{p['episodes']} | "
+            + " / ".join(f"{x:.2f}" for x in a["std"])
+            + f" | {a['mean_abs_mean']:.2f} | {a['mean_abs_p90']:.2f} | "
+            f"{a['mean_outside_box_share']:.2f} | {v['value_mean']:.3f} / "
+            f"{v['return_mean']:.3f} | {'–' if ev is None else f'{ev:.2f}'} | "
+            f"{'–' if kl is None else f'{kl:.4f}'} | "
+            f"{d['rollout']['insertions']}/{d['rollout']['episode_starts']} |")
     if not rows:
         return []
     return ["", "## PPO diagnostics", "",
