@@ -982,6 +982,10 @@ def rl_search_command(
     report_only: Annotated[bool, typer.Option(
         help="Run no trial: write RESULTS/rl_search.json and RL_SEARCH.md from what OUT holds "
              "(a search short of --trials is marked partial).")] = False,
+    also_search: Annotated[list[str] | None, typer.Option(
+        help="An optional dimension to search as well, e.g. --also-search log_std_init (PPO's "
+             "starting log-std of its Gaussian, unit actions, in [-3, 0]; left out of the "
+             "committed searches).")] = None,
     contact_model: ContactModelOption = "fast",
     approach: ApproachOption = "hover",
     config: ConfigOption = None,
@@ -1015,17 +1019,20 @@ def rl_search_command(
     )
 
     try:
-        check_search(algo, memory, probes, trials, episodes)
+        check_search(algo, memory, probes, trials, episodes, also_search or ())
     except SearchError as exc:
         raise typer.BadParameter(str(exc)) from exc
     command = " ".join(["pih rl-search", f"--algo {algo}", f"--memory {memory}",
                         *([f"--history {history}"] if memory == "stack" else []),
                         f"--trials {trials}", f"--probes {probes}", f"--episodes {episodes}",
                         f"--eval-seed {eval_seed}", f"--seed {seed}",
-                        f"--sampler-seed {sampler_seed}", f"--contact-model {contact_model}",
+                        f"--sampler-seed {sampler_seed}",
+                        *(f"--also-search {name}" for name in also_search or []),
+                        f"--contact-model {contact_model}",
                         f"--approach {approach}", *([f"--config {config}"] if config else []),
                         *(f"--set {p}" for p in set_ or []),
-                        *([f"--out {out}"] if out != Path("runs/rl-search") else [])])
+                        *([f"--out {out}"] if out != Path("runs/rl-search") else []),
+                        *([f"--results {results}"] if results != Path("results") else [])])
     with _command_errors((RLError, SearchError), "interrupted; finished trials are kept and "
                          "the trial in progress resumes from its checkpoint: rerun the same "
                          "command to continue"):
@@ -1039,7 +1046,7 @@ def rl_search_command(
         else:
             summary = run_search(out, algo, memory, history, trials, probes, episodes,
                                  eval_seed, seed, sampler_seed, resolved, log=typer.echo,
-                                 command=command, results=results)
+                                 command=command, results=results, also=also_search or ())
         paths = write_search_report(out, results, target=trials, command=command)
     best = summary["best"]
     if best is None:

@@ -35,6 +35,7 @@ from learners.models.rl_policy import (  # noqa: E402
 )
 from peg_env.env import PegInHoleEnv  # noqa: E402
 
+ROOT = Path(__file__).resolve().parents[1]
 TASK = training_config().replace(stop_rule="contact_time", contact_time_s=0.02)
 TINY_SAC = {"net_arch": [16, 16], "learning_starts": 10, "batch_size": 16,
             "updates_per_probe": 1}
@@ -336,13 +337,33 @@ def test_search_writes_trials_and_resumes(tmp_path) -> None:
         rl_search.check_search("ppo", "none", 500, 2, 1)
 
 
+def test_optional_dimensions_join_only_when_asked_and_the_committed_spaces_stand() -> None:
+    from learners.studies import rl_search
+
+    plain = rl_search.space_for("ppo", "none")
+    assert "log_std_init" not in plain
+    wider = rl_search.space_for("ppo", "none", ["log_std_init"])
+    assert wider == {**plain, "log_std_init": ("float", -3.0, 0.0)}
+    assert rl_search.hyperparameters({"log_std_init": -2.0, "net_width": 64}) == {
+        "log_std_init": -2.0, "net_arch": [64, 64]}
+    with pytest.raises(rl_search.SearchError, match="sac cannot also search log_std_init"):
+        rl_search.check_search("sac", "none", 20, 1, 1, ["log_std_init"])
+    # every committed search was run in the space its command asks today (so it reruns)
+    committed = json.loads((ROOT / "results" / "rl_search.json").read_text())
+    for method, summary in committed["methods"].items():
+        settings = summary["settings"]
+        space = rl_search.space_for(settings["algo"], settings["memory"])
+        assert json.loads(json.dumps(space)) == settings["space"], method
+
+
 def test_rl_search_cli_help_names_the_options() -> None:
     from typer.testing import CliRunner
 
     from cli import app
 
     out = CliRunner().invoke(app, ["rl-search", "--help"], terminal_width=200).output
-    for option in ("--algo", "--memory", "--trials", "--probes", "--episodes", "--eval-seed"):
+    for option in ("--algo", "--memory", "--trials", "--probes", "--episodes", "--eval-seed",
+                   "--also-search"):
         assert option in out
     assert "lstm" in CliRunner().invoke(app, ["train-rl", "--help"]).output
     assert "--tuned" in CliRunner().invoke(app, ["rl-study", "--help"]).output

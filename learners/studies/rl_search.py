@@ -66,16 +66,30 @@ SPACE: dict[str, dict[str, tuple[Any, ...]]] = {
     },
 }
 LSTM_SPACE: dict[str, tuple[Any, ...]] = {"lstm_hidden_size": ("cat", [32, 64, 128])}
+# Dimensions a search adds only when asked (`--also-search NAME`), so that the committed
+# searches, run without them, stay reproducible by their own commands. PPO's log_std_init (the
+# Gaussian's starting log-std, unit actions): at SB3's 0 the std spans the action box and the
+# sampled probes almost never insert (results/rl_ppo_diagnosis).
+OPTIONAL_SPACE: dict[str, dict[str, tuple[Any, ...]]] = {
+    "ppo": {"log_std_init": ("float", -3.0, 0.0)},
+}
 
 
 class SearchError(ValueError):
     """Settings the search cannot run with; raised before any trial."""
 
 
-def space_for(algo: str, memory: str) -> dict[str, tuple[Any, ...]]:
+def space_for(algo: str, memory: str, also: Sequence[str] = ()) -> dict[str, tuple[Any, ...]]:
+    """The method's space; `also`: names from `OPTIONAL_SPACE[algo]` to search as well."""
     out = dict(SPACE[algo])
     if memory == "lstm":
         out.update(LSTM_SPACE)
+    optional = OPTIONAL_SPACE.get(algo, {})
+    unknown = sorted(set(also) - set(optional))
+    if unknown:
+        raise SearchError(f"{algo} cannot also search {', '.join(unknown)}: it can also search "
+                          f"{', '.join(sorted(optional)) or 'nothing'}")
+    out.update({name: optional[name] for name in sorted(set(also))})
     return out
 
 
@@ -157,9 +171,11 @@ def run_trial(folder: Path, number: int, params: dict[str, Any], algo: str, memo
     return record
 
 
-def check_search(algo: str, memory: str, probes: int, trials: int, episodes: int) -> None:
+def check_search(algo: str, memory: str, probes: int, trials: int, episodes: int,
+                 also: Sequence[str] = ()) -> None:
     from learners.models.rl import RLError, RLSettings
 
+    space_for(algo, memory, also)
     if trials < 1 or episodes < 1:
         raise SearchError(f"trials and episodes must be >= 1, got {trials}, {episodes}")
     step = 1000 if algo == "ppo" else 2
@@ -184,15 +200,16 @@ def run_search(out: Path, algo: str, memory: str = "none", history: int = 4, tri
                seed: int = 0, sampler_seed: int = 0, config: PegInHoleConfig | None = None,
                workers: int = 1, log: Callable[[str], Any] = print,
                progress: Callable[[int, int], None] | None = None, command: str = "",
-               results: Path | None = None) -> dict[str, Any]:
+               results: Path | None = None, also: Sequence[str] = ()) -> dict[str, Any]:
     """Run (or continue) the search of one method to `trials` finished trials; returns the
     method's summary (`method_summary`). `command`: the CLI line that runs it, kept in the
     method's folder (`COMMAND_FILE`) so that the report can name each method's own command.
     `results`: a folder whose report (`write_search_report`) may hold this method's finished
-    trials; a study with no trials yet starts from them (`_restore`)."""
+    trials; a study with no trials yet starts from them (`_restore`). `also`: optional
+    dimensions searched as well (`OPTIONAL_SPACE`)."""
     from learners.models.rl import training_config
 
-    check_search(algo, memory, probes, trials, episodes)
+    check_search(algo, memory, probes, trials, episodes, also)
     config = config or training_config()
     method = method_name(algo, memory, history)
     folder = method_folder(out, method)
@@ -200,7 +217,7 @@ def run_search(out: Path, algo: str, memory: str = "none", history: int = 4, tri
     settings = {"algo": algo, "memory": memory, "history": history if memory == "stack" else None,
                 "probes": probes, "episodes": episodes, "eval_seed": eval_seed, "seed": seed,
                 "sampler_seed": sampler_seed, "workers": workers, "config": config.to_dict(),
-                "config_hash": config.config_hash(), "space": space_for(algo, memory)}
+                "config_hash": config.config_hash(), "space": space_for(algo, memory, also)}
     if settings_path.is_file():
         old = json.loads(settings_path.read_text(encoding="utf-8"))
         differs = sorted(k for k in settings if json.dumps(old.get(k), sort_keys=True)
@@ -216,7 +233,7 @@ def run_search(out: Path, algo: str, memory: str = "none", history: int = 4, tri
     import optuna
 
     study = _load_study(folder, method)
-    dists = distributions(space_for(algo, memory))
+    dists = distributions(settings["space"])
     if results is not None and not study.trials:
         restored = _restore(study, folder, Path(results) / SEARCH_FILE, method, settings, dists)
         if restored:
