@@ -558,6 +558,46 @@ def test_rocking_probes_tell_a_grasp_offset_from_its_mirror() -> None:
     assert gap > ROCK_SEPARATION_NATS
 
 
+def test_a_whole_history_search_finds_the_mode_the_first_reading_buried() -> None:
+    """13 mm from the hole on the grasp offset's side (grasp-shift, the hole toward -x of the
+    offset's +x), a level probe and four 2° rocks. Read one probe at a time, the particles
+    lose the truth after the first reading (which prefers the offset's mirror) and their best
+    explains the history about 6 nats worse than the truth (measured on 6 particle seeds:
+    62.5 against 68.5). The whole-history search (`whole_search`) starts again from a larger
+    draw of the prior tempered on all five readings and finds it (measured: best 72.5, the
+    best particle's tip within 0.5 mm of the truth's)."""
+    from learners.policies.contact_filter.measurement import read_probe
+
+    config = build_config("grasp-shift", mode="hover", observe_pose=True, tilt_action=True)
+    env = PegInHoleEnv(config)
+    obs, info = env.reset(seed=0, options={"offset": (-0.00859, 0.00618)})
+    reference = np.asarray(obs[-6:-3], dtype=float)[:2]
+    readings = []
+    for azimuth in (None, 45.0, 315.0, 0.0, 270.0):  # the lowest edge point's direction (°)
+        a = 0.0 if azimuth is None else np.radians(azimuth)
+        tilt = (0.0, 0.0) if azimuth is None else (-np.radians(2.0) * np.sin(a),
+                                                  np.radians(2.0) * np.cos(a))
+        obs, _, terminated, truncated, info = env.step((0.0, 0.0, *tilt))
+        assert not (terminated or truncated)
+        readings.append(read_probe(obs, reference, config.geometry.peg_length_m, tilt=tilt))
+    truth = np.zeros((1, 10))
+    truth[0, 0:2] = info["offset"]
+    truth[0, 6] = 0.003
+    model = ContactFilterModel.load(MODEL)
+    for whole in (False, True):
+        filt = ContactFilter(model, config, Prior.for_config(config), 2000,
+                             np.random.default_rng(0), whole_search=whole)
+        for r in readings:
+            filt.update(r)
+        best = filt.particles[int(np.argmax(filt.loglik))][None]
+        miss = np.hypot(*(filt.tip_over_hole(best)[0] - truth[0, 0:2]))
+        gap = filt.loglik.max() - filt.history_loglik(truth)[0]
+        if whole:
+            assert filt.whole_search_wins >= 1 and gap > 0.0 and miss < 1.5e-3, (gap, miss)
+        else:  # the failure the search is for, so that this case keeps testing it
+            assert gap < -3.0 and miss > 3e-3, (gap, miss)
+
+
 def test_the_rocking_policy_rocks_from_a_far_start_and_is_deterministic(tmp_path: Path
                                                                         ) -> None:
     """From a far start on grasp-shift (13 mm, the hole on the offset's side: the mirror case)

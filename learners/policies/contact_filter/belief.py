@@ -155,7 +155,8 @@ class ContactFilter:
                  moves: int = 4, pool: int = 8, spread: float = 1.0, guard: bool = False,
                  half_steps: bool = False, recheck: bool = False, shrink: bool = False,
                  risk_plausible: float = RISK_PLAUSIBLE,
-                 risk_plausible_final: float | None = None, rocking: bool = False) -> None:
+                 risk_plausible_final: float | None = None, rocking: bool = False,
+                 whole_search: bool = False) -> None:
         if risk_plausible_final is not None and not guard:
             raise ValueError("risk_plausible_final loosens the plausible-set guard: it needs "
                              "guard=True")
@@ -169,6 +170,8 @@ class ContactFilter:
         self.shrink, self.risk_plausible = shrink, risk_plausible
         self.risk_plausible_final = risk_plausible_final
         self.rocking = rocking
+        self.whole_search, self._tempering_whole = whole_search, False
+        self.whole_searches = self.whole_search_wins = 0  # `_search_whole_history` calls, kept
         self.last_tilt = np.zeros(2)  # the tilt of the probe `best_target` chose (rad)
         geometry = self.geometry = Geometry.from_config(config)
         self.levers = model.levers(geometry)
@@ -260,6 +263,15 @@ class ContactFilter:
                 total += power * self._reading_loglik(x, r)
         return total
 
+    def _split_loglik(self, x: NDArray[np.float64]
+                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The history's log-likelihood in the two parts the tempering weighs: the part at
+        full power and the part being tempered in (the newest reading; the whole history
+        during `_search_whole_history`)."""
+        if self._tempering_whole:
+            return np.zeros(len(x)), self.history_loglik(x)
+        return self.history_loglik(x, 0.0), self._reading_loglik(x, self.readings[-1])
+
     def update(self, reading: Reading) -> None:
         """Add a reading by tempering (Why: a precise reading against particles drawn from a
         wide prior would leave one survivor): its likelihood is raised to powers rising to 1,
@@ -283,6 +295,20 @@ class ContactFilter:
         increment = self._reading_loglik(self.particles, reading)
         if power > 0:
             previous, increment = self._move(previous, increment, power)
+        previous, increment = self._temper(previous, increment, power)
+        self.loglik = previous + increment
+        if (self.restarts < self.max_restarts and not (self.recheck and self._restarting)
+                and self._misfits(increment)):
+            self._restart()
+        if self.whole_search and not self._restarting and len(self.readings) >= 2:
+            self._search_whole_history()
+
+    def _temper(self, previous: NDArray[np.float64], increment: NDArray[np.float64],
+                power: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Raise `increment`'s power from `power` to 1 in steps that keep `ESS_FRACTION` of
+        the particles effective, resampling below it and moving the particles at every step;
+        returns their full-power and tempered log-likelihoods."""
+        n = len(self.particles)
         while power < 1.0:
             step = self._tempering_step(self.logw, increment, 1.0 - power)
             power += step
@@ -293,10 +319,37 @@ class ContactFilter:
                 previous, increment = previous[index], increment[index]
                 self.logw = np.zeros(n)
             previous, increment = self._move(previous, increment, power)
+        return previous, increment
+
+    def _search_whole_history(self) -> None:
+        """Search the whole history again, from a fresh draw of `pool` times the particles
+        from the prior tempered in one pass, and keep that search if its best particle
+        explains the history better than the particles' best. Why: read one probe at a
+        time, a hypothesis the first reading weighs at 0.05 (a grasp offset against the
+        hole on the mirror side, 10 mm or more from the hole) dies out at the first
+        resampling, and the readings that later favour it by 20 nats (rocking probes) find no
+        particle there (results/CONTACT_FILTER.md)."""
+        n = len(self.particles)
+        saved = (self.particles, self.free, self.loglik, self.logw)
+        pool, free = self.prior.sample(self.pool * n, self.rng)
+        gain = self.history_loglik(pool)
+        power = self._tempering_step(np.zeros(len(pool)), gain, 1.0, target=float(n))
+        index = _systematic(power * gain, self.rng)[
+            self.rng.permutation(len(pool))[:n] % len(pool)]
+        self.particles, self.free = pool[index], free[index]
+        self.logw = np.zeros(n)
+        self._tempering_whole = True
+        try:
+            previous, increment = self._move(np.zeros(n), gain[index], power)
+            previous, increment = self._temper(previous, increment, power)
+        finally:
+            self._tempering_whole = False
         self.loglik = previous + increment
-        if (self.restarts < self.max_restarts and not (self.recheck and self._restarting)
-                and self._misfits(increment)):
-            self._restart()
+        self.whole_searches += 1
+        if self.loglik.max() <= saved[2].max():
+            self.particles, self.free, self.loglik, self.logw = saved
+        else:
+            self.whole_search_wins += 1
 
     def _misfits(self, increment: NDArray[np.float64]) -> bool:
         """No particle explains the newest reading, or (`recheck`) the best particle of the
@@ -417,7 +470,6 @@ class ContactFilter:
         history. Returns the moved particles' earlier and newest log-likelihoods."""
         x, free = self.particles, self.free
         n = len(x)
-        last = self.readings[-1]
         for k in range(self.moves):
             if k % 2 == 0:  # a jump along the difference of two particles
                 gamma = (1.0, 0.5)[(k // 2) % 2]
@@ -431,8 +483,7 @@ class ContactFilter:
             inside = np.isfinite(prior_new)
             new_prev = np.full(n, -np.inf)
             new_inc = np.zeros(n)
-            new_prev[inside] = self.history_loglik(proposal[inside], 0.0)
-            new_inc[inside] = self._reading_loglik(proposal[inside], last)
+            new_prev[inside], new_inc[inside] = self._split_loglik(proposal[inside])
             accept = (np.log(self.rng.random(n)) < new_prev + power * new_inc + prior_new
                       - previous - power * increment - self.prior.log_density(x, free))
             x = np.where(accept[:, None], proposal, x)
@@ -469,8 +520,7 @@ class ContactFilter:
             pick = group == g
             proposal[pick, k] = 1.0 - x[pick, k]
         del fresh_free
-        new_prev = self.history_loglik(proposal, 0.0)
-        new_inc = self._reading_loglik(proposal, self.readings[-1])
+        new_prev, new_inc = self._split_loglik(proposal)
         accept = (np.log(self.rng.random(n)) < new_prev + power * new_inc
                   - previous - power * increment)
         return (np.where(accept[:, None], proposal, x),
