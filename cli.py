@@ -391,7 +391,9 @@ def evaluate_command(
              "contact-filter-guarded, contact-filter-cautious, which also pulls a move "
              "back until safe, and contact-filter-ramped, whose guard loosens as the probes "
              "run out; contact-filter-rocking adds rocking probes, the wrist turned 2 degrees "
-             "about the tip, episode.tilt_action), "
+             "about the tip, episode.tilt_action; contact-filter-rescan and "
+             "contact-filter-rocking-rescan are the ramped and the rocking policy whose filter "
+             "searches the whole history again after each probe), "
              "oracle (knows where the peg tip is: a ceiling, not a method). Repeatable.")],
     protocol: Annotated[str, typer.Option(
         help="known-location (error U[-R,R]^2 at the nominal hole) or moving-hole (hole in a "

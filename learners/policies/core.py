@@ -238,6 +238,11 @@ class SpiralSearchPolicy:
 
 
 # The contact filter and its ablation (issue 20): what each input buys, switched off in turn.
+# The ramped policy's guard (results/CONTACT_FILTER.md): a divergence guard over a plausible
+# set, half and ring steps, re-check restarts, the chosen move pulled back until safe, and 2 %
+# of the plausible set allowed past the limit, loosening to 25 % as the probes run out.
+_RAMPED = {"guard": True, "half_steps": True, "recheck": True, "shrink": True,
+           "risk_plausible": 0.02, "risk_plausible_final": 0.25}
 CONTACT_FILTER_ABLATION = {
     "contact-filter-one-wrench": {"use_history": False, "use_pose": False, "active": False},
     "contact-filter-pose": {"use_history": False, "use_pose": True, "active": False},
@@ -252,15 +257,16 @@ CONTACT_FILTER_ABLATION = {
                                 "shrink": True, "risk_plausible": 0.02},
     # + the guard loosened as the probes run out: 2 % of the plausible set for the first
     # probes, rising to 25 % for the last (ContactFilter.guard_limit, CONTACT_FILTER.md)
-    "contact-filter-ramped": {"guard": True, "half_steps": True, "recheck": True,
-                              "shrink": True, "risk_plausible": 0.02,
-                              "risk_plausible_final": 0.25},
+    "contact-filter-ramped": _RAMPED,
     # + rocking probes among the candidates (the wrist turned 2° with the tip in place,
     # `episode.tilt_action`; results/CONTACT_FILTER.md, far starts): on a development set
     # within noise of the ramped policy, not the default
-    "contact-filter-rocking": {"guard": True, "half_steps": True, "recheck": True,
-                               "shrink": True, "risk_plausible": 0.02,
-                               "risk_plausible_final": 0.25, "rocking": True},
+    "contact-filter-rocking": {**_RAMPED, "rocking": True},
+    # + the whole history searched again after each probe, from a larger draw of the prior
+    # (`ContactFilter._search_whole_history`: at a far start the first reading buries the
+    # truth under its mirror; results/CONTACT_FILTER.md, "the whole-history search")
+    "contact-filter-rescan": {**_RAMPED, "whole_search": True},
+    "contact-filter-rocking-rescan": {**_RAMPED, "rocking": True, "whole_search": True},
 }
 POLICY_NAMES = ("lfd", "analytic", "gp-sign", "gp-regression", "gp-transient", "spiral", "rl",
                 *CONTACT_FILTER_ABLATION, "oracle")

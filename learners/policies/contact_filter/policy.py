@@ -43,7 +43,8 @@ class ContactFilterPolicy:
     guard's options (`guard`, `half_steps`, `recheck`, `shrink`, `risk_plausible`,
     `risk_plausible_final`: `ContactFilter`); `rocking`: rocking probes among the candidates
     (`episode.tilt_action`, which `evaluate_policies` switches on for it: the action is then
-    (dx, dy, rx, ry)). Deterministic: the
+    (dx, dy, rx, ry)); `whole_search`: the filter searches the whole history again after
+    each probe (`ContactFilter._search_whole_history`). Deterministic: the
     particles are drawn from `seed` at every `reset`. Reads `obs[:6]` (the wrench) and
     `obs[-6:]` (the pose, `episode.observe_pose`); nothing from `info`."""
 
