@@ -598,12 +598,14 @@ def test_a_whole_history_search_finds_the_mode_the_first_reading_buried() -> Non
             assert gap < -3.0 and miss > 3e-3, (gap, miss)
 
 
-def test_the_rocking_policy_rocks_from_a_far_start_and_is_deterministic(tmp_path: Path
+@pytest.mark.parametrize("name", ["contact-filter-rocking", "contact-filter-rocking-rescan"])
+def test_the_rocking_policy_rocks_from_a_far_start_and_is_deterministic(name: str,
+                                                                        tmp_path: Path
                                                                         ) -> None:
     """From a far start on grasp-shift (13 mm, the hole on the offset's side: the mirror case)
     the rocking variant spends a probe on a tilt (its action has 4 entries, the last two the
-    tilt), the same under the same seed; `evaluate_policies` switches `tilt_action` on for
-    it."""
+    tilt), the same under the same seed (with the whole-history search too, which draws from
+    the policy's generator); `evaluate_policies` switches `tilt_action` on for it."""
     from learners.evaluation.evaluate import evaluate_policies
     from learners.policies.core import make_policy
 
@@ -611,7 +613,7 @@ def test_the_rocking_policy_rocks_from_a_far_start_and_is_deterministic(tmp_path
     model = ContactFilterModel.load(MODEL)
 
     def actions() -> list[np.ndarray]:
-        policy = make_policy("contact-filter-rocking", model, config)
+        policy = make_policy(name, model, config)
         env = PegInHoleEnv(config)
         obs, info = env.reset(seed=0, options={"offset": (-0.0096, -0.0090)})
         policy.reset()
@@ -629,6 +631,6 @@ def test_the_rocking_policy_rocks_from_a_far_start_and_is_deterministic(tmp_path
     for a, b in zip(first, again, strict=True):
         np.testing.assert_array_equal(a, b)
     got = evaluate_policies(build_config("grasp-shift", mode="hover"),
-                            ["contact-filter-rocking", "analytic"], episodes=1,
+                            [name, "analytic"], episodes=1,
                             model_path=MODEL, workers=1, results=tmp_path)
     assert [s["episodes"] for s in got.summaries] == [1, 1]
