@@ -436,3 +436,15 @@ def test_study_takes_finished_runs_from_its_report_when_their_folders_are_gone(
     assert shorter["runs"]["sac"]["0"]["probes_done"] == 20  # not a finished 40-probe run
     longer = run_rl_study(tmp_path / "d", probes=60, **common)
     assert longer["runs"]["sac"]["0"]["probes_done"] == 60 and (tmp_path / "d").is_dir()
+    # a report written before a hyper-parameter was added (its default is how the run
+    # trained) still gives its runs, in report-only mode too (PPO's log_std_init, 2026-12-22)
+    from learners.models.rl import ADDED_HYPERPARAMETERS
+
+    report = tmp_path / "results" / "rl_study.json"
+    saved = json.loads(report.read_text())
+    for key in ADDED_HYPERPARAMETERS["sac"]:
+        del saved["runs"]["sac"]["0"]["settings"]["hyperparameters"][key]
+    report.write_text(json.dumps(saved))
+    older = run_rl_study(tmp_path / "e", probes=60, report_only=True, **common)
+    assert not (tmp_path / "e").exists()
+    assert older["runs"]["sac"]["0"]["points"] == longer["runs"]["sac"]["0"]["points"]

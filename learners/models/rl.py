@@ -516,14 +516,21 @@ def read_run(path: str | os.PathLike[str]) -> RLRun | None:
     return RLRun(path, state)
 
 
-def _check_same_run(run: RLRun, settings: RLSettings, config: PegInHoleConfig) -> None:
-    """Refuse to continue a run with other settings or configuration (it would no longer be
-    a function of them)."""
-    old, new = dict(run.state["settings"]), settings.to_dict()
+def settings_differences(recorded: dict[str, Any], settings: RLSettings) -> list[str]:
+    """What differs between a run's recorded settings and `settings` ("key=old (asked:
+    new)"); a hyper-parameter added since the run was recorded counts as its default
+    (`ADDED_HYPERPARAMETERS`: the run trained as with it)."""
+    old, new = dict(recorded), settings.to_dict()
     added = ADDED_HYPERPARAMETERS.get(str(old.get("algo")), {})
     if isinstance(old.get("hyperparameters"), dict):
         old["hyperparameters"] = {**added, **old["hyperparameters"]}
-    differs = [f"{k}={old.get(k)!r} (asked: {new[k]!r})" for k in new if old.get(k) != new[k]]
+    return [f"{k}={old.get(k)!r} (asked: {new[k]!r})" for k in new if old.get(k) != new[k]]
+
+
+def _check_same_run(run: RLRun, settings: RLSettings, config: PegInHoleConfig) -> None:
+    """Refuse to continue a run with other settings or configuration (it would no longer be
+    a function of them)."""
+    differs = settings_differences(run.state["settings"], settings)
     # a config key added since the run started counts as its default (the run's physics)
     trained = {section: {**keys, **run.state["config"].get(section, {})}
                for section, keys in PegInHoleConfig().to_dict().items()}

@@ -136,7 +136,14 @@ def run_rl_study(out: Path, results: Path, algos: Sequence[str], seeds: Sequence
     nothing, report what the run folders have committed (runs short of `probes` are marked
     partial). `stage(text)` may return a `progress(done, total)` callable for that stage's
     training bar."""
-    from learners.models.rl import RLError, RLSettings, read_run, train_rl, training_config
+    from learners.models.rl import (
+        RLError,
+        RLSettings,
+        read_run,
+        settings_differences,
+        train_rl,
+        training_config,
+    )
 
     config = config or training_config()
     hyperparameters = hyperparameters or {}
@@ -166,9 +173,8 @@ def run_rl_study(out: Path, results: Path, algos: Sequence[str], seeds: Sequence
         name = method_name(algo, memory, history)
         path = run_folder(out, algo, seed, memory, history)
         earlier = kept.get(name, {}).get(str(seed))
-        if earlier is not None and read_run(path) is None and json.dumps(
-                earlier["settings"], sort_keys=True) == json.dumps(setting.to_dict(),
-                                                                   sort_keys=True):
+        if earlier is not None and read_run(path) is None and not settings_differences(
+                earlier["settings"], setting):
             stage(f"rl-study: {name} seed {seed}: finished to {earlier['probes_done']} probes "
                   f"in {report} (no run folder here), taken from it")
             # a longer run read to this budget: its points and probes up to it, so that a
