@@ -171,7 +171,8 @@ class ContactFilter:
         self.risk_plausible_final = risk_plausible_final
         self.rocking = rocking
         self.whole_search, self._tempering_whole = whole_search, False
-        self.whole_searches = self.whole_search_wins = 0  # `_search_whole_history` calls, kept
+        # `_search_whole_history` calls, and how many of them replaced the particles
+        self.whole_searches = self.whole_search_wins = 0
         self.last_tilt = np.zeros(2)  # the tilt of the probe `best_target` chose (rad)
         geometry = self.geometry = Geometry.from_config(config)
         self.levers = model.levers(geometry)
