@@ -4,6 +4,7 @@ steps, and the choice of the next probe."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -171,8 +172,7 @@ class ContactFilter:
         self.risk_plausible_final = risk_plausible_final
         self.rocking = rocking
         self.whole_search, self._tempering_whole = whole_search, False
-        # `_search_whole_history` calls, and how many of them replaced the particles
-        self.whole_searches = self.whole_search_wins = 0
+        self.whole_search_wins = 0  # how many `_search_whole_history` calls replaced the particles
         self.last_tilt = np.zeros(2)  # the tilt of the probe `best_target` chose (rad)
         geometry = self.geometry = Geometry.from_config(config)
         self.levers = model.levers(geometry)
@@ -279,19 +279,11 @@ class ContactFilter:
         each step as large as keeps `ESS_FRACTION` of the particles effective; they are
         resampled (systematically) below it, and moved at every step."""
         self.readings.append(reading)
-        n = len(self.particles)
         power = 0.0
         if len(self.readings) == 1 and self.pool > 1:
             # The first reading picks its particles from a larger draw of the prior (Why: its
             # posterior is often several modes, and a mode the first particles miss is lost).
-            pool, free = self.prior.sample(self.pool * n, self.rng)
-            gain = self._reading_loglik(pool, reading)
-            power = self._tempering_step(np.zeros(len(pool)), gain, 1.0,
-                                         target=float(n))
-            index = _systematic(power * gain, self.rng)[
-                self.rng.permutation(len(pool))[:n] % len(pool)]
-            self.particles, self.free = pool[index], free[index]
-            self.logw = np.zeros(n)
+            power, _ = self._draw_from_pool(lambda x: self._reading_loglik(x, reading))
         previous = self.loglik.copy()
         increment = self._reading_loglik(self.particles, reading)
         if power > 0:
@@ -303,6 +295,21 @@ class ContactFilter:
             self._restart()
         if self.whole_search and not self._restarting and len(self.readings) >= 2:
             self._search_whole_history()
+
+    def _draw_from_pool(self, loglik: Callable[[NDArray[np.float64]], NDArray[np.float64]]
+                        ) -> tuple[float, NDArray[np.float64]]:
+        """Replace the particles by as many picked from a draw of `pool` times them from the
+        prior, weighted by `loglik` raised to the largest power that keeps that many
+        effective; returns the power and the picked particles' `loglik`."""
+        n = len(self.particles)
+        pool, free = self.prior.sample(self.pool * n, self.rng)
+        gain = loglik(pool)
+        power = self._tempering_step(np.zeros(len(pool)), gain, 1.0, target=float(n))
+        index = _systematic(power * gain, self.rng)[
+            self.rng.permutation(len(pool))[:n] % len(pool)]
+        self.particles, self.free = pool[index], free[index]
+        self.logw = np.zeros(n)
+        return power, gain[index]
 
     def _temper(self, previous: NDArray[np.float64], increment: NDArray[np.float64],
                 power: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -330,23 +337,15 @@ class ContactFilter:
         hole on the mirror side, 10 mm or more from the hole) dies out at the first
         resampling, and the readings that later favour it by 20 nats (rocking probes) find no
         particle there (results/CONTACT_FILTER.md)."""
-        n = len(self.particles)
         saved = (self.particles, self.free, self.loglik, self.logw)
-        pool, free = self.prior.sample(self.pool * n, self.rng)
-        gain = self.history_loglik(pool)
-        power = self._tempering_step(np.zeros(len(pool)), gain, 1.0, target=float(n))
-        index = _systematic(power * gain, self.rng)[
-            self.rng.permutation(len(pool))[:n] % len(pool)]
-        self.particles, self.free = pool[index], free[index]
-        self.logw = np.zeros(n)
+        power, gain = self._draw_from_pool(self.history_loglik)
         self._tempering_whole = True
         try:
-            previous, increment = self._move(np.zeros(n), gain[index], power)
+            previous, increment = self._move(np.zeros(len(gain)), gain, power)
             previous, increment = self._temper(previous, increment, power)
         finally:
             self._tempering_whole = False
         self.loglik = previous + increment
-        self.whole_searches += 1
         if self.loglik.max() <= saved[2].max():
             self.particles, self.free, self.loglik, self.logw = saved
         else:
