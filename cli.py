@@ -359,6 +359,11 @@ def fit_filter_command(
              "and the load moves toward its axis). Off by default: on a 100-episode "
              "development set it fits the truth better but did not insert more "
              "(results/CONTACT_FILTER.md, 'grasp-shift's misfit').")] = False,
+    compliant: Annotated[bool, typer.Option(
+        help="Model a soft wrist's turn under the contact's moment (the face rests where "
+             "the spring's moment balances the contact's) and let the filter infer the "
+             "wrist's compliance 1/k. Off by default until the table is run with it "
+             "(results/CONTACT_FILTER.md, 'the compliant contact').")] = False,
     config: ConfigOption = None,
     set_: SetOption = None,
 ) -> None:
@@ -374,7 +379,7 @@ def fit_filter_command(
     resolved = _config(config, set_)
     typer.echo(f"collecting {probes} probes under the randomized variation ...")
     model, _ = fit_filter(resolved, probes, seed, grasp_spread=grasp_spread,
-                          grasp_gain=grasp_gain)
+                          grasp_gain=grasp_gain, compliant=compliant)
     out.parent.mkdir(parents=True, exist_ok=True)
     model.save(out)
     fitted = {k: v for k, v in model.to_dict().items() if not k.startswith(("lever", "geom"))}

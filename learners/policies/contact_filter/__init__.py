@@ -17,6 +17,7 @@ The filter keeps particles over the episode's unknowns, each a vector (SI units)
 | 6-7 | grasp offset: the peg's top centre off the sensor axis, x y | m |
 | 8 | soft wrist: 1 if the wrist's rotation is soft (< 1000 N·m/rad), else 0 | 1 |
 | 9 | re-grasped: 1 if the grasp changed since the pose was taught, else 0 | 1 |
+| 10 | a compliant model's only: compliance 1/(k + k_x L²), 0 if stiff | rad/(N·m) |
 
 The tip's place over the hole at the reset's pose is u0 = o + (re-grasped) · tip shift: a
 grasp present when the pose was taught moved the taught pose with it (the env's taught

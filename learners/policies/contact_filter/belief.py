@@ -20,6 +20,7 @@ from learners.policies.contact_filter.geometry import (
 from learners.policies.contact_filter.measurement import (
     ContactFilterModel,
     Reading,
+    contact_turn_stiffness_nm_per_rad,
     robust_log_density,
     support_noise_m,
 )
@@ -29,6 +30,10 @@ from peg_env.probe import gac_steady_force_n
 STATE_DIM = 10
 # The random-walk step of the filter's local moves, per unknown (m, rad, rad, m, -, -).
 _LOCAL_STEP = np.array([3e-4, 3e-4, 3e-3, 3e-3, 3e-3, 3e-3, 3e-4, 3e-4, 0.0, 0.0])
+# With a compliant contact model (`ContactFilterModel(compliant=True)`) the particles carry
+# an eleventh unknown: a soft wrist's compliance about the contact (rad/(N·m); 0 when stiff),
+# and its local step.
+COMPLIANCE, COMPLIANCE_STEP = 10, 0.003
 # A candidate probe is dropped when its move would take the commanded wrist past the divergence
 # limit for more than this share of the particles, or of the prior's offsets (a defence against
 # a confident but wrong posterior: the first probes on a tilted part are ambiguous).
@@ -90,12 +95,25 @@ class Prior:
     hole_tilt_rad: float
     grasp_tilt_rad: float
     grasp_offset_m: float
+    # a soft wrist's compliance about the contact, 1 / (k + `contact_turn_stiffness`),
+    # log-uniform in (lo, hi) (rad/(N·m)); None: not an unknown
+    compliance: tuple[float, float] | None = None
 
     @classmethod
-    def for_config(cls, config: PegInHoleConfig, margin: float = 1.5) -> Prior:
+    def for_config(cls, config: PegInHoleConfig, margin: float = 1.5,
+                   compliant: bool = False) -> Prior:
         v = build_config("randomized").variation
+        lo, hi = v.rotational_stiffness_range_nm_per_rad
+        turn = contact_turn_stiffness_nm_per_rad(config)
         return cls(config.episode.offset_range_m, margin * v.hole_tilt_max_rad,
-                   margin * v.grasp_tilt_max_rad, margin * v.grasp_offset_max_m)
+                   margin * v.grasp_tilt_max_rad, margin * v.grasp_offset_max_m,
+                   (1.0 / (margin * hi + turn), 1.0 / (lo / margin + turn)) if compliant
+                   else None)
+
+    @property
+    def width(self) -> int:
+        """The particles' width: `STATE_DIM`, and the compliance when it is an unknown."""
+        return STATE_DIM + (self.compliance is not None)
 
     def sample(self, n: int, rng: np.random.Generator, present: float = 0.5
                ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
@@ -105,8 +123,8 @@ class Prior:
         nuisances exactly zero, a set a continuous prior gives no particles (a flat face on a
         flat plate would be a relative slope below the fitted flat slope, 1e-4 of the disc).
         Sizes are uniform (the env's draws): a density 1/|v| over each disc (`log_density`)."""
-        out = np.zeros((n, STATE_DIM))
-        free = np.ones((n, STATE_DIM), dtype=bool)
+        out = np.zeros((n, self.width))
+        free = np.ones((n, self.width), dtype=bool)
         out[:, 0:2] = rng.uniform(-self.offset_m, self.offset_m, (n, 2))
         for k, bound in ((2, self.hole_tilt_rad), (4, self.grasp_tilt_rad),
                          (6, self.grasp_offset_m)):
@@ -119,6 +137,10 @@ class Prior:
         out[:, 8] = rng.random(n) < present  # the wrist turns under the moment
         out[:, 9] = rng.random(n) < present  # re-grasped since the pose was taught
         free[:, 8:10] = False
+        if self.compliance is not None:  # a soft wrist's compliance, log-uniform
+            lo, hi = np.log(self.compliance)
+            out[:, COMPLIANCE] = out[:, 8] * np.exp(rng.uniform(lo, hi, n))
+            free[:, COMPLIANCE] = out[:, 8] > 0.5
         return out, free
 
     def log_density(self, x: NDArray[np.float64], free: NDArray[np.bool_]
@@ -129,13 +151,21 @@ class Prior:
         for k in (2, 4, 6):
             size = np.hypot(x[:, k], x[:, k + 1])
             out -= np.where(free[:, k], np.log(np.maximum(size, 1e-12)), 0.0)
+        if self.compliance is not None:
+            out -= np.where(free[:, COMPLIANCE],
+                            np.log(np.maximum(x[:, COMPLIANCE], 1e-12)), 0.0)
         return out
 
     def inside(self, x: NDArray[np.float64]) -> NDArray[np.bool_]:
-        return ((np.abs(x[:, 0]) <= self.offset_m) & (np.abs(x[:, 1]) <= self.offset_m)
-                & (np.hypot(x[:, 2], x[:, 3]) <= self.hole_tilt_rad)
-                & (np.hypot(x[:, 4], x[:, 5]) <= self.grasp_tilt_rad)
-                & (np.hypot(x[:, 6], x[:, 7]) <= self.grasp_offset_m))
+        ok = ((np.abs(x[:, 0]) <= self.offset_m) & (np.abs(x[:, 1]) <= self.offset_m)
+              & (np.hypot(x[:, 2], x[:, 3]) <= self.hole_tilt_rad)
+              & (np.hypot(x[:, 4], x[:, 5]) <= self.grasp_tilt_rad)
+              & (np.hypot(x[:, 6], x[:, 7]) <= self.grasp_offset_m))
+        if self.compliance is None:
+            return ok
+        c = x[:, COMPLIANCE]
+        lo, hi = self.compliance
+        return ok & ((c == 0) | ((c >= lo) & (c <= hi)))
 
 
 class ContactFilter:
@@ -157,7 +187,8 @@ class ContactFilter:
                  half_steps: bool = False, recheck: bool = False, shrink: bool = False,
                  risk_plausible: float = RISK_PLAUSIBLE,
                  risk_plausible_final: float | None = None, rocking: bool = False,
-                 whole_search: bool = False) -> None:
+                 whole_search: bool = False, plausible_floor: int = 0) -> None:
+        self.plausible_floor = plausible_floor
         if risk_plausible_final is not None and not guard:
             raise ValueError("risk_plausible_final loosens the plausible-set guard: it needs "
                              "guard=True")
@@ -186,6 +217,12 @@ class ContactFilter:
         self._prior_offsets = prior.sample(2000, np.random.default_rng(0))[0][:, 0:2]
         # the guard's offsets: a fixed uniform draw over the prior's square
         self._plausible_o = prior.sample(PLAUSIBLE_DRAWS, np.random.default_rng(1))[0][:, 0:2]
+        if model.compliant_contact_ != (prior.compliance is not None):
+            raise ValueError("a compliant contact model needs a prior over the wrist's "
+                             "compliance (Prior.for_config(..., compliant=True)), and a rigid "
+                             "one none")
+        self._local_step = (np.append(_LOCAL_STEP, COMPLIANCE_STEP)
+                            if prior.compliance is not None else _LOCAL_STEP)
         self.particles, self.free = prior.sample(n_particles, rng)
         self.loglik = np.zeros(n_particles)  # each particle's log-likelihood of the history
         self.logw = np.zeros(n_particles)  # importance weights since the last resample
@@ -205,7 +242,8 @@ class ContactFilter:
         m, geo = self.model, self.geometry
         tilt = np.asarray(r.tilt, dtype=float) if any(r.tilt) else None
         u = self.tip_over_hole(x) + r.moved
-        p = contact_model(u, x[:, 2:4], self._peg_tilt(x, tilt), geo, self.levers, x[:, 8])
+        p = contact_model(u, x[:, 2:4], self._peg_tilt(x, tilt), geo, self.levers, x[:, 8],
+                          self._compliance(x, r.force_n))
         d = np.hypot(u[:, 0], u[:, 1])
         # A probe that did not insert: the tip was not within the capture radius, unless it
         # jammed (the outlier fraction); one that inserted ends the episode, never read here.
@@ -237,6 +275,14 @@ class ContactFilter:
             noise = np.hypot(support_noise_m(self.config, r.force_n), beta * flat_grasp)
             out += np.where(contact, m.direction_loglik(r.support, support, noise), 0.0)
         return out
+
+    def _compliance(self, x: NDArray[np.float64], force_n: float
+                    ) -> NDArray[np.float64] | None:
+        """Each particle's compliance F/k (rad/m; `contact_model`) under a contact force
+        `force_n`, or None where the particles carry none (a rigid contact model)."""
+        if x.shape[1] <= COMPLIANCE:
+            return None
+        return max(force_n, 0.0) * x[:, COMPLIANCE]
 
     @staticmethod
     def _peg_tilt(x: NDArray[np.float64], tilt: NDArray[np.float64] | None
@@ -436,6 +482,9 @@ class ContactFilter:
         loglik = self.history_loglik(x)
         best = max(float(loglik.max()), float(self.loglik.max()))
         keep = (loglik >= best - PLAUSIBLE_NATS).astype(float)
+        if keep.sum() < self.plausible_floor:
+            # too few draws to measure a share by: every offset of the prior's square counts
+            keep = np.ones_like(keep)
         return self._plausible_o, keep / max(keep.sum(), 1.0)
 
     def hole_spread(self) -> float:
@@ -477,7 +526,7 @@ class ContactFilter:
                 step = gamma * (x[a] - x[b])
             else:  # a local random-walk step, coarse to fine
                 scale = (1.0, 0.3, 0.1)[(k // 2) % 3]
-                step = self.rng.normal(0.0, 1.0, x.shape) * scale * _LOCAL_STEP
+                step = self.rng.normal(0.0, 1.0, x.shape) * scale * self._local_step
             proposal = x + step * free
             prior_new = self.prior.log_density(proposal, free)
             inside = np.isfinite(prior_new)
@@ -519,6 +568,10 @@ class ContactFilter:
         for g, k in ((3, 8), (4, 9)):
             pick = group == g
             proposal[pick, k] = 1.0 - x[pick, k]
+        if x.shape[1] > COMPLIANCE:  # a wrist turned soft takes a compliance from the prior
+            pick = group == 3
+            proposal[pick, COMPLIANCE] = proposal[pick, 8] * fresh[pick, COMPLIANCE]
+            proposal_free[pick, COMPLIANCE] = proposal[pick, 8] > 0.5
         del fresh_free
         new_prev, new_inc = self._split_loglik(proposal)
         accept = (np.log(self.rng.random(n)) < new_prev + power * new_inc
@@ -537,7 +590,8 @@ class ContactFilter:
         u = self.tip_over_hole(x) + moved
         if tilt is not None and not np.any(tilt != 0):
             tilt = None
-        p = contact_model(u, x[:, 2:4], self._peg_tilt(x, tilt), geo, self.levers, x[:, 8])
+        p = contact_model(u, x[:, 2:4], self._peg_tilt(x, tilt), geo, self.levers, x[:, 8],
+                          self._compliance(x, gac_steady_force_n(self.config)))
         height = (np.where(p.fits, 0.0, p.height) + self._flange_over_tip(x, tilt)
                   + m.height_offset_m_)
         if tilt is not None:

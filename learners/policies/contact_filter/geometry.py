@@ -44,9 +44,12 @@ class ContactPrediction:
 
     def __init__(self, height: NDArray[np.float64], point: NDArray[np.float64],
                  centroid: NDArray[np.float64], slope: NDArray[np.float64],
-                 fits: NDArray[np.bool_]) -> None:
+                 fits: NDArray[np.bool_], balance: NDArray[np.float64] | None = None) -> None:
         self.height, self.point, self.centroid = height, point, centroid
         self.slope, self.fits = slope, fits
+        # where a turning wrist's moment balances (`compliant_support`; 0 on a rigid one),
+        # already in `point` and `centroid`
+        self.balance = np.zeros_like(point) if balance is None else balance
 
     def flat_share(self, flat_slope: float) -> NDArray[np.float64]:
         """How flat each contact counts (0-1): 1 at zero relative slope, falling as the slope
@@ -100,15 +103,19 @@ class LeverTable:
 
 def contact_model(u: NDArray[np.float64], hole_tilt: NDArray[np.float64],
                   grasp_tilt: NDArray[np.float64], geometry: Geometry,
-                  levers: LeverTable, soft: NDArray[np.float64] | None = None
-                  ) -> ContactPrediction:
+                  levers: LeverTable, soft: NDArray[np.float64] | None = None,
+                  compliance: NDArray[np.float64] | None = None) -> ContactPrediction:
     """Where a rigid, unrotated peg's face first touches the plate as it descends (small
     angles), for tips at `u` (P, 2) relative to the hole's top centre.
 
     The gap at a face point r (relative to the tip) is tip_z + A·u − s·r with A the plate's
     gradient, G the face's and s = G − A: the contact is the support point maximising s·r, on
     the face's rim outside the hole, on the hole's edge under the face, or where the two
-    circles cross; the tip's height is then max s·r − A·u."""
+    circles cross; the tip's height is then max s·r − A·u.
+
+    `compliance` (P,; rad/m): the wrist's rotation per metre of support lever, F/k for a
+    contact force F on a rotational stiffness k; where it is above 0 the face turns under
+    the contact's moment (`compliant_support`)."""
     big_r, hole_r = geometry.peg_radius_m, geometry.hole_radius_m
     a_grad, g_grad = _slope(hole_tilt), _slope(grasp_tilt)
     s = g_grad - a_grad
@@ -145,7 +152,55 @@ def contact_model(u: NDArray[np.float64], hole_tilt: NDArray[np.float64],
     fits = ~np.isfinite(vmax)
     height = np.where(fits, -np.inf, vmax) - np.einsum("ij,ij->i", a_grad, u)
     centroid = levers(d, soft)[:, None] * u_hat
+    if compliance is not None and np.any(compliance > 0):
+        turned = (compliance > 0) & ~fits
+        c = compliance[turned]
+        p, value, slope = compliant_support(s[turned], c, u[turned], geometry)
+        height[turned] = value - np.einsum("ij,ij->i", a_grad[turned], u[turned])
+        balance = np.zeros_like(point)
+        point, s_norm = point.copy(), s_norm.copy()
+        point[turned], s_norm[turned], balance[turned] = p, slope, p
+        # a face the wrist has laid flat presses where its moment balances (p), spread
+        # about it by the flat contact's own lever
+        return ContactPrediction(height, point, centroid + balance, s_norm, fits, balance)
     return ContactPrediction(height, point, centroid, s_norm, fits)
+
+
+def compliant_support(s: NDArray[np.float64], compliance: NDArray[np.float64],
+                      u: NDArray[np.float64], geometry: Geometry
+                      ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """The support point p (m), the contact value (φ·p, m) and the turned face's slope |φ|
+    of a face whose wrist turns under the contact's moment, for relative slopes `s`
+    (P, 2), compliances c (P,; rad/m, `contact_model`) and tips at `u` over the hole.
+
+    Why a projection: the wrist turns the face by θ = c p (the moment F p over the stiffness
+    k), so its slope becomes φ = s − θ, and it rests where the spring's energy ½ k |θ|² plus
+    the contact force's work F max_r φ·r over the face's support region K (the face's disc
+    outside the hole) is least. That minimum is the proximal point of K's support function:
+    p is the projection of s / c onto K's convex hull, the disc cut by the chord through the
+    two crossing points of the rim and the hole's edge. Rigid (c → 0) it is the point
+    maximising s·r; flat (s = 0) the point of K nearest the axis. Measured against the env
+    (results/CONTACT_FILTER.md, the compliant contact): within 0.1-1.7 mm at 5-25 N·m/rad,
+    where the rigid model misses by 4-5 mm."""
+    big_r, hole_r = geometry.peg_radius_m, geometry.hole_radius_m
+    q = s / compliance[:, None]
+    d = np.hypot(u[:, 0], u[:, 1])
+    u_hat = u / np.maximum(d, 1e-15)[:, None]
+    cross = (d > abs(hole_r - big_r)) & (d < big_r + hole_r)
+    x = np.where(cross, (d * d + big_r * big_r - hole_r * hole_r)
+                 / (2.0 * np.maximum(d, 1e-15)), big_r)  # the chord at r·û = −x
+    half = np.sqrt(np.maximum(big_r * big_r - x * x, 0.0))
+    size = np.hypot(q[:, 0], q[:, 1])
+    on_disc = q * np.minimum(1.0, big_r / np.maximum(size, 1e-15))[:, None]
+    perp = np.stack([-u_hat[:, 1], u_hat[:, 0]], axis=1)
+    along = np.clip(np.einsum("ij,ij->i", q, perp), -half, half)
+    on_chord = -x[:, None] * u_hat + along[:, None] * perp
+    disc_ok = np.einsum("ij,ij->i", on_disc, u_hat) >= -x - 1e-12
+    gap_disc = np.where(disc_ok, np.hypot(*(q - on_disc).T), np.inf)
+    gap_chord = np.where(cross, np.hypot(*(q - on_chord).T), np.inf)
+    p = np.where((gap_chord < gap_disc)[:, None], on_chord, on_disc)
+    phi = s - compliance[:, None] * p
+    return p, np.einsum("ij,ij->i", phi, p), np.hypot(phi[:, 0], phi[:, 1])
 
 
 def tip_shift(grasp_offset: NDArray[np.float64], grasp_tilt: NDArray[np.float64],

@@ -40,6 +40,16 @@ UNFITTED_GRASP_GAIN = [[1.0, 1.0], [1.0, 1.0]]
 SOFT_WRIST_NM_PER_RAD = 1000.0  # below this a wrist counts as soft (rotates under the moment)
 
 
+def contact_turn_stiffness_nm_per_rad(config: PegInHoleConfig) -> float:
+    """What the wrist's lateral springs add to its rotational stiffness when the peg turns
+    about a contact that sticks (N·m/rad): the flange, L above the tip, must move L θ
+    sideways, so k_x L². Why: fitted on the recipe's probes as an extra stiffness of
+    0, 10, 25 or 50 N·m/rad, 25 (= k_x L² on the default wrist) scored the truth best
+    (results/CONTACT_FILTER.md, the compliant contact)."""
+    lateral = 0.5 * (config.wrist.stiffness_n_per_m[0] + config.wrist.stiffness_n_per_m[1])
+    return lateral * config.geometry.peg_length_m ** 2
+
+
 @dataclass(frozen=True)
 class Reading:
     """One probe as the robot reads it: the tip's lateral move since the reset's commanded
@@ -156,6 +166,11 @@ class ContactFilterModel:
     tip's shift off the sensor axis (`fit_grasp_gain`, `grasp_gain_`, `support_shift`);
     off, it follows the whole shift.
 
+    `compliant` (off by default): the contact model turns a soft wrist's face under the
+    contact's moment (`compliant_support`, with the lateral springs' share
+    `contact_turn_stiffness_nm_per_rad`), fitted with the labels' stiffness, and the filter
+    infers the compliance (`compliant_contact_`; a file without the key reads as rigid).
+
     `reading_direction` (on by default, fit 3): the direction term, in the fit's choice of κ
     and in the filter, reads a support's direction at the reading's own precision
     (`direction_log_density(measured_size=True)`) and the flat lever never falls below
@@ -166,7 +181,9 @@ class ContactFilterModel:
                  outlier_sigmas: float = 4.0, knots: int = 15,
                  kappas: tuple[float, ...] = (0.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0,
                                                10000.0), grasp_spread: bool = False,
-                 reading_direction: bool = True, grasp_gain: bool = False) -> None:
+                 reading_direction: bool = True, grasp_gain: bool = False,
+                 compliant: bool = False) -> None:
+        self.compliant = self.compliant_contact_ = compliant
         self.grasp_gain = grasp_gain
         self.grasp_gain_ = [row[:] for row in UNFITTED_GRASP_GAIN]
         self.flat_slopes = flat_slopes
@@ -242,27 +259,38 @@ class ContactFilterModel:
         u = data["tip_offset"] + pose[:, 3:5] - pose[:, 0:2]
         length = geometry.peg_length_m
         levers = LeverTable(geometry.peg_radius_m, geometry.hole_radius_m)
-        prediction = contact_model(u, state[:, 0:2], state[:, 2:4], geometry, levers)
+        soft = (data["variant"][:, 7] < SOFT_WRIST_NM_PER_RAD).astype(float)
+        self.compliant_contact_ = self.compliant
+        # the labels' compliance (F over the stiffness about the contact, rad/m) of a soft
+        # wrist (`compliant`; else rigid)
+        compliance = (soft * np.maximum(data["wrench"][:, 2], 0.0)
+                      / (data["variant"][:, 7] + contact_turn_stiffness_nm_per_rad(config))
+                      if self.compliant else None)
+        prediction = contact_model(u, state[:, 0:2], state[:, 2:4], geometry, levers,
+                                   compliance=compliance)
         ok = (~data["inserted"] & data["converged"] & (data["wrench"][:, 2] >= 1.0)
               & ~prediction.fits)
         if ok.sum() < 20:
             raise ValueError(f"need at least 20 converged contact probes, got {ok.sum()}")
         measured = centre_of_pressure(data["wrench"][ok], length)
         shift = tip_shift(state[ok, 4:6], state[ok, 2:4], length)
-        soft = (data["variant"][:, 7] < SOFT_WRIST_NM_PER_RAD).astype(float)
         rows = []
+        # flat: no relative slope (a turned face's is 0 to rounding)
+        flat_limit = 1e-12 if self.compliant else 0.0
         for wrist in (0.0, 1.0):
-            flat = (prediction.slope[ok] == 0) & (soft[ok] == wrist)
+            flat = (prediction.slope[ok] <= flat_limit) & (soft[ok] == wrist)
+            own = measured[flat] - shift[flat] - prediction.balance[ok][flat]
             self.lever_d_m_, lever = _fit_lever(
-                np.hypot(*u[ok][flat].T), np.einsum("ij,ij->i", measured[flat] - shift[flat],
-                                                     _unit(u[ok][flat])), geometry, self.knots)
+                np.hypot(*u[ok][flat].T), np.einsum("ij,ij->i", own, _unit(u[ok][flat])),
+                geometry, self.knots)
             rows.append(lever)
         self.lever_m_ = np.array(rows)
         prediction = contact_model(u, state[:, 0:2], state[:, 2:4], geometry,
-                                   self.levers(geometry), soft)
+                                   self.levers(geometry), soft, compliance)
         if self.grasp_gain:
             self.grasp_gain_ = fit_grasp_gain(measured - prediction.centroid[ok], shift, u[ok],
-                                              prediction.slope[ok] == 0, soft[ok] == 1)
+                                              prediction.slope[ok] <= flat_limit,
+                                              soft[ok] == 1)
         rise = pose[ok, 5] - prediction.height[ok] - length * np.cos(np.hypot(*state[ok, 2:4].T))
         self.height_offset_m_ = float(np.median(rise))
         self.height_std_m_ = float(1.4826 * np.median(np.abs(rise - self.height_offset_m_)))
@@ -285,7 +313,7 @@ class ContactFilterModel:
         # offset moves it as the wrist turns, tests/test_variants.py; `grasp_gain` fits the
         # mean share), so its support is read less sharply.
         error = np.hypot(*(measured - predicted).T)
-        flat = prediction.slope[ok] == 0
+        flat = prediction.slope[ok] <= flat_limit
         self.flat_support_std_m_ = self.support_std_m_
         self.flat_grasp_spread_ = [0.0, 0.0]
         # no flat spread below the edge contacts', with or without the option
@@ -321,6 +349,8 @@ class ContactFilterModel:
         if self.direction_reads_measured_size_:  # fit 3's rule; absent, a file reads as fit 2
             out["direction_reads_measured_size_"] = True
         out["flat_grasp_spread_"] = [float(v) for v in self.flat_grasp_spread_]
+        if self.compliant_contact_:  # absent: a file reads as rigid
+            out["compliant_contact_"] = True
         if self.grasp_gain_ != UNFITTED_GRASP_GAIN:  # absent: a file reads as unfitted
             out["grasp_gain_"] = [[float(v) for v in row] for row in self.grasp_gain_]
         out["geometry_m_"] = [float(v) for v in self.geometry_m_]
@@ -348,6 +378,8 @@ class ContactFilterModel:
                                                                  [0.0, 0.0])]
         model.grasp_gain_ = [[float(v) for v in row]
                              for row in values.get("grasp_gain_", UNFITTED_GRASP_GAIN)]
+        model.compliant = model.compliant_contact_ = bool(values.get("compliant_contact_",
+                                                                     False))
         model.geometry_m_ = [float(v) for v in values["geometry_m_"]]
         model.lever_d_m_ = np.asarray(values["lever_d_m_"], dtype=float)
         model.lever_m_ = np.asarray(values["lever_m_"], dtype=float)

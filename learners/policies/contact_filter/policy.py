@@ -23,13 +23,14 @@ def recipe_config(config: PegInHoleConfig | None = None) -> PegInHoleConfig:
 
 
 def fit_filter(config: PegInHoleConfig | None = None, n_probes: int = 1200, seed: int = 0,
-               grasp_spread: bool = False, grasp_gain: bool = False
+               grasp_spread: bool = False, grasp_gain: bool = False, compliant: bool = False
                ) -> tuple[ContactFilterModel, dict[str, NDArray[np.float64]]]:
     """The whole recipe: collect `n_probes` probes under `recipe_config(config)` and fit
-    (`grasp_spread`, `grasp_gain`: `ContactFilterModel`'s options)."""
+    (`grasp_spread`, `grasp_gain`, `compliant`: `ContactFilterModel`'s options)."""
     recipe = recipe_config(config)
     data = collect_sequences(recipe, n_probes, seed)
-    model = ContactFilterModel(grasp_spread=grasp_spread, grasp_gain=grasp_gain)
+    model = ContactFilterModel(grasp_spread=grasp_spread, grasp_gain=grasp_gain,
+                               compliant=compliant)
     return model.fit(data, recipe), data
 
 
@@ -58,8 +59,8 @@ class ContactFilterPolicy:
                  guard: bool = False, half_steps: bool = False, recheck: bool = False,
                  shrink: bool = False, risk_plausible: float = RISK_PLAUSIBLE,
                  risk_plausible_final: float | None = None, rocking: bool = False,
-                 whole_search: bool = False) -> None:
-        self.whole_search = whole_search
+                 whole_search: bool = False, plausible_floor: int = 0) -> None:
+        self.whole_search, self.plausible_floor = whole_search, plausible_floor
         self.guard, self.half_steps, self.recheck = guard, half_steps, recheck
         self.rocking = self.needs_tilt = rocking
         self.shrink, self.risk_plausible = shrink, risk_plausible
@@ -82,7 +83,7 @@ class ContactFilterPolicy:
             raise ValueError(f"the contact-filter model was fitted for the geometry "
                              f"{model.geometry_m_} (R, R_h, L, capture; m), not {known}: "
                              "fit one at this geometry (pih fit-filter --config ...)")
-        self.prior = Prior.for_config(config, prior_margin)
+        self.prior = Prior.for_config(config, prior_margin, model.compliant_contact_)
         self.reset()
 
     def reset(self) -> None:
@@ -98,7 +99,8 @@ class ContactFilterPolicy:
                              recheck=self.recheck, shrink=self.shrink,
                              risk_plausible=self.risk_plausible,
                              risk_plausible_final=self.risk_plausible_final,
-                             rocking=self.rocking, whole_search=self.whole_search)
+                             rocking=self.rocking, whole_search=self.whole_search,
+                             plausible_floor=self.plausible_floor)
 
     def act(self, obs: NDArray[np.float32], info: dict[str, Any]) -> NDArray[np.float64]:
         pose = np.asarray(obs[-POSE_SIZE:], dtype=float)
