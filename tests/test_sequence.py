@@ -452,26 +452,6 @@ def test_a_found_hole_is_probed_not_stepped_around() -> None:
     assert np.hypot(*(target + truth[0, 0:2])) < 1e-3, target
 
 
-def test_a_plausible_set_too_small_to_measure_a_share_counts_every_offset() -> None:
-    """With the particles all at one state (a sharp posterior), few of the guard's uniform
-    draws of the offset are plausible; under `plausible_floor` above that count the set is
-    every draw, weighted alike (Why: 4 of 4,000 draws, the case measured on randomized
-    episode 90, cannot measure a 2 % share), and without it (0) it is as it was."""
-    truth = np.zeros((1, 10))
-    truth[0, 0:2] = [0.0085, -0.0099]
-    truth[0, 2:4] = [0.03, -0.013]
-    f, _ = _filter_at(truth)
-    offsets, w = f.plausible_offsets()
-    kept = int(np.count_nonzero(w))
-    assert 0 < kept < len(offsets)
-    f.plausible_floor = kept + 1
-    offsets_all, w_all = f.plausible_offsets()
-    np.testing.assert_array_equal(offsets_all, offsets)
-    np.testing.assert_allclose(w_all, 1.0 / len(offsets))
-    f.plausible_floor = kept
-    np.testing.assert_array_equal(f.plausible_offsets()[1], w)
-
-
 def test_a_restart_keeps_the_better_search() -> None:
     """A re-check restart that finds a worse best hypothesis than the particles had (here
     they sit at the true state) is undone: the best history likelihood never falls."""

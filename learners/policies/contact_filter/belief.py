@@ -187,8 +187,7 @@ class ContactFilter:
                  half_steps: bool = False, recheck: bool = False, shrink: bool = False,
                  risk_plausible: float = RISK_PLAUSIBLE,
                  risk_plausible_final: float | None = None, rocking: bool = False,
-                 whole_search: bool = False, plausible_floor: int = 0) -> None:
-        self.plausible_floor = plausible_floor
+                 whole_search: bool = False) -> None:
         if risk_plausible_final is not None and not guard:
             raise ValueError("risk_plausible_final loosens the plausible-set guard: it needs "
                              "guard=True")
@@ -482,9 +481,6 @@ class ContactFilter:
         loglik = self.history_loglik(x)
         best = max(float(loglik.max()), float(self.loglik.max()))
         keep = (loglik >= best - PLAUSIBLE_NATS).astype(float)
-        if keep.sum() < self.plausible_floor:
-            # too few draws to measure a share by: every offset of the prior's square counts
-            keep = np.ones_like(keep)
         return self._plausible_o, keep / max(keep.sum(), 1.0)
 
     def hole_spread(self) -> float:
