@@ -398,7 +398,9 @@ def evaluate_command(
              "run out; contact-filter-rocking adds rocking probes, the wrist turned 2 degrees "
              "about the tip, episode.tilt_action; contact-filter-rescan and "
              "contact-filter-rocking-rescan are the ramped and the rocking policy whose filter "
-             "searches the whole history again after each probe), "
+             "searches the whole history again after each probe; contact-filter-chord is "
+             "the rocking-rescan policy reading a crossing contact's support anywhere on "
+             "the chord across the hole's edge), "
              "oracle (knows where the peg tip is: a ceiling, not a method). Repeatable.")],
     protocol: Annotated[str, typer.Option(
         help="known-location (error U[-R,R]^2 at the nominal hole) or moving-hole (hole in a "

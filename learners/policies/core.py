@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from learners.models.gp import MisalignmentModel
 from learners.policies.analytic import AnalyticPolicy
+from learners.policies.contact_filter.belief import CHORD_SHARE
 from learners.policies.step_rule import HalveOnFlip
 from peg_env.config import PegInHoleConfig
 
@@ -267,6 +268,11 @@ CONTACT_FILTER_ABLATION = {
     # truth under its mirror; results/CONTACT_FILTER.md, "the whole-history search")
     "contact-filter-rescan": {**_RAMPED, "whole_search": True},
     "contact-filter-rocking-rescan": {**_RAMPED, "rocking": True, "whole_search": True},
+    # + a crossing contact's support read anywhere on the chord between the rim's crossings
+    # of the hole's edge, as a mixture with the point (`ContactFilter`'s `chord_share`;
+    # results/CONTACT_FILTER.md, "the chord contact")
+    "contact-filter-chord": {**_RAMPED, "rocking": True, "whole_search": True,
+                             "chord_share": CHORD_SHARE},
 }
 POLICY_NAMES = ("lfd", "analytic", "gp-sign", "gp-regression", "gp-transient", "spiral", "rl",
                 *CONTACT_FILTER_ABLATION, "oracle")

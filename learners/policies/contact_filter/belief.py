@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from learners.policies.contact_filter.geometry import (
+    ContactPrediction,
     Geometry,
     contact_model,
     rock_tilt,
@@ -50,6 +51,11 @@ SHRINK_SHARES = (1.0, 0.75, 0.5, 0.35, 0.25)
 # past the limit stays at `risk_plausible` while at most RAMP_HOLD_READINGS probes have been
 # read, then rises linearly to `risk_plausible_final` for the episode's last probe.
 RAMP_HOLD_READINGS = 3
+# The chord contact's share (`chord_share`): the prior weight of a crossing contact's support
+# lying anywhere on its chord rather than at the crossing point. 0.05: the best of 0.02-0.2 for
+# the truth's likelihood on 300 recipe probes of seed 0 (+61 nats on 161 crossing contacts; 0.05
+# and 0.1 tie); on 300 fresh ones of seed 11, +39 (results/CONTACT_FILTER.md).
+CHORD_SHARE = 0.05
 RING_STEPS_M = (0.003, 0.006)  # the lengths of the candidate steps around the tip (m)
 # Rocking probes (`rocking`): the wrist turned by ROCK_RAD so that the face's lowest edge point
 # lies in one of ROCK_DIRECTIONS directions, the tip where it is (`episode.tilt_action`).
@@ -73,6 +79,32 @@ def _share_past(offsets: NDArray[np.float64], move: NDArray[np.float64], radius_
     takes beyond `radius_m` of the taught pose: the divergence guard's risk of a move."""
     past = np.hypot(*(offsets + move).T) > radius_m
     return float(np.mean(past) if weights is None else weights @ past)
+
+
+def _nearest_on_chord(support: NDArray[np.float64], measured: NDArray[np.float64],
+                      p: ContactPrediction, beta: NDArray[np.float64]
+                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The predicted supports with each crossing contact's point slid along its chord (the
+    segment between the rim's two crossings of the hole's edge) to where it best explains the
+    `measured` support. Why: a face resting across the hole's edge touches on that whole
+    segment, and how the load splits along it turns on micro-radians of tilt and on the
+    wrist's compliance (results/CONTACT_FILTER.md, episode 25's chord contact), which the
+    point contact model cannot resolve. Also returns each chord's length as the support
+    spans it (m; 0 off the crossings), for the density's spread along it."""
+    on = p.crossing
+    length = np.zeros(len(support))
+    if not np.any(on):
+        return support, length
+    scale = (1.0 - beta[on])[:, None]
+    rest = support[on] - scale * p.point[on]  # the shift and the flat share's part
+    a, b = scale * p.chord[on, 0], scale * p.chord[on, 1]
+    ab = b - a
+    t = np.einsum("ij,ij->i", measured - rest - a, ab) / np.maximum(
+        np.einsum("ij,ij->i", ab, ab), 1e-18)
+    out = support.copy()
+    out[on] = rest + a + np.clip(t, 0.0, 1.0)[:, None] * ab
+    length[on] = np.hypot(ab[:, 0], ab[:, 1])
+    return out, length
 
 
 def _systematic(logw: NDArray[np.float64], rng: np.random.Generator) -> NDArray[np.int64]:
@@ -187,7 +219,7 @@ class ContactFilter:
                  half_steps: bool = False, recheck: bool = False, shrink: bool = False,
                  risk_plausible: float = RISK_PLAUSIBLE,
                  risk_plausible_final: float | None = None, rocking: bool = False,
-                 whole_search: bool = False) -> None:
+                 whole_search: bool = False, chord_share: float = 0.0) -> None:
         if risk_plausible_final is not None and not guard:
             raise ValueError("risk_plausible_final loosens the plausible-set guard: it needs "
                              "guard=True")
@@ -200,7 +232,7 @@ class ContactFilter:
         self.guard, self.half_steps = guard, half_steps
         self.shrink, self.risk_plausible = shrink, risk_plausible
         self.risk_plausible_final = risk_plausible_final
-        self.rocking = rocking
+        self.rocking, self.chord_share = rocking, chord_share
         self.whole_search, self._tempering_whole = whole_search, False
         self.whole_search_wins = 0  # how many `_search_whole_history` calls replaced the particles
         self.last_tilt = np.zeros(2)  # the tilt of the probe `best_target` chose (rad)
@@ -263,17 +295,43 @@ class ContactFilter:
         beta = p.flat_share(m.flat_slope_)
         support = m.support_shift(tip_shift(x[:, 6:8], x[:, 4:6], length), u, beta,
                                   x[:, 8]) + p.support(m.flat_slope_)
-        err = np.hypot(*(r.support - support).T)
         # a flat contact's extra spread under the hypothesis' grasp offset (0 without the option)
         flat_grasp = m.flat_grasp_std_m(np.hypot(x[:, 6], x[:, 7]), x[:, 8])
         sigma = self.spread * m.support_std_m(self.config, r.force_n, beta, flat_grasp)
-        out += np.where(contact, robust_log_density(err, sigma, m.outlier_fraction_, 2, span),
-                        np.log(m.outlier_fraction_ / span ** 2))
-        if m.direction_kappa_ > 0:
-            # the direction's noise: the sensor's, and a flat contact's grasp-offset share
-            noise = np.hypot(support_noise_m(self.config, r.force_n), beta * flat_grasp)
-            out += np.where(contact, m.direction_loglik(r.support, support, noise), 0.0)
+        # the direction's noise: the sensor's, and a flat contact's grasp-offset share
+        noise = np.hypot(support_noise_m(self.config, r.force_n), beta * flat_grasp)
+        if self.chord_share <= 0:  # the point contact alone (added in this order: as before)
+            err = np.hypot(*(r.support - support).T)
+            out += np.where(contact, robust_log_density(err, sigma, m.outlier_fraction_, 2,
+                                                        span),
+                            np.log(m.outlier_fraction_ / span ** 2))
+            if m.direction_kappa_ > 0:
+                out += np.where(contact, m.direction_loglik(r.support, support, noise), 0.0)
+            return out
+        # a crossing contact's face may rest anywhere on its chord (`_nearest_on_chord`): a
+        # mixture of the point and a density spread along the chord's length
+        terms = self._support_loglik(r.support, support, sigma, noise)
+        near, chord_m = _nearest_on_chord(support, r.support, p, beta)
+        root = np.sqrt(2.0 * np.pi) * sigma
+        spread = self._support_loglik(r.support, near, sigma, noise) - np.log(
+            np.maximum(chord_m, root) / root)
+        terms = np.where(p.crossing, np.logaddexp(np.log1p(-self.chord_share) + terms,
+                                                  np.log(self.chord_share) + spread), terms)
+        out += np.where(contact, terms, np.log(m.outlier_fraction_ / span ** 2))
         return out
+
+    def _support_loglik(self, measured: NDArray[np.float64], support: NDArray[np.float64],
+                        sigma: NDArray[np.float64], noise: NDArray[np.float64]
+                        ) -> NDArray[np.float64]:
+        """The measured support point's log-likelihood about each predicted `support`: its
+        place (robust, spread `sigma`) and, with a fitted concentration, its direction."""
+        m = self.model
+        err = np.hypot(*(measured - support).T)
+        value = robust_log_density(err, sigma, m.outlier_fraction_, 2,
+                                   2 * self.geometry.peg_radius_m)
+        if m.direction_kappa_ > 0:
+            value = value + m.direction_loglik(measured, support, noise)
+        return value
 
     def _compliance(self, x: NDArray[np.float64], force_n: float
                     ) -> NDArray[np.float64] | None:

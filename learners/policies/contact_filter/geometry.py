@@ -44,9 +44,15 @@ class ContactPrediction:
 
     def __init__(self, height: NDArray[np.float64], point: NDArray[np.float64],
                  centroid: NDArray[np.float64], slope: NDArray[np.float64],
-                 fits: NDArray[np.bool_], balance: NDArray[np.float64] | None = None) -> None:
+                 fits: NDArray[np.bool_], balance: NDArray[np.float64] | None = None,
+                 crossing: NDArray[np.bool_] | None = None,
+                 chord: NDArray[np.float64] | None = None) -> None:
         self.height, self.point, self.centroid = height, point, centroid
         self.slope, self.fits = slope, fits
+        # where the support is one of the rim's two crossings of the hole's edge, and those
+        # crossings (P, 2, 2; m): the face then rests on the chord between them
+        self.crossing = np.zeros(len(point), dtype=bool) if crossing is None else crossing
+        self.chord = np.zeros((len(point), 2, 2)) if chord is None else chord
         # where a turning wrist's moment balances (`compliant_support`; 0 on a rigid one),
         # already in `point` and `centroid`
         self.balance = np.zeros_like(point) if balance is None else balance
@@ -150,6 +156,8 @@ def contact_model(u: NDArray[np.float64], hole_tilt: NDArray[np.float64],
     vmax = values_arr[np.arange(len(u)), best]
     point = np.stack(points, axis=1)[np.arange(len(u)), best]
     fits = ~np.isfinite(vmax)
+    crossing = (best >= 2) & ~fits
+    chord = np.stack(points[2:4], axis=1)
     height = np.where(fits, -np.inf, vmax) - np.einsum("ij,ij->i", a_grad, u)
     centroid = levers(d, soft)[:, None] * u_hat
     if compliance is not None and np.any(compliance > 0):
@@ -162,8 +170,13 @@ def contact_model(u: NDArray[np.float64], hole_tilt: NDArray[np.float64],
         point[turned], s_norm[turned], balance[turned] = p, slope, p
         # a face the wrist has laid flat presses where its moment balances (p), spread
         # about it by the flat contact's own lever
-        return ContactPrediction(height, point, centroid + balance, s_norm, fits, balance)
-    return ContactPrediction(height, point, centroid, s_norm, fits)
+        crossing = crossing.copy()  # a turned face rests on the chord where p lies on it
+        crossing[turned] = cross[turned] & (np.abs(np.einsum("ij,ij->i", p, u_hat[turned])
+                                                   + x[turned]) < 1e-9)
+        return ContactPrediction(height, point, centroid + balance, s_norm, fits, balance,
+                                 crossing, chord)
+    return ContactPrediction(height, point, centroid, s_norm, fits, crossing=crossing,
+                             chord=chord)
 
 
 def compliant_support(s: NDArray[np.float64], compliance: NDArray[np.float64],

@@ -59,8 +59,8 @@ class ContactFilterPolicy:
                  guard: bool = False, half_steps: bool = False, recheck: bool = False,
                  shrink: bool = False, risk_plausible: float = RISK_PLAUSIBLE,
                  risk_plausible_final: float | None = None, rocking: bool = False,
-                 whole_search: bool = False) -> None:
-        self.whole_search = whole_search
+                 whole_search: bool = False, chord_share: float = 0.0) -> None:
+        self.whole_search, self.chord_share = whole_search, chord_share
         self.guard, self.half_steps, self.recheck = guard, half_steps, recheck
         self.rocking = self.needs_tilt = rocking
         self.shrink, self.risk_plausible = shrink, risk_plausible
@@ -99,7 +99,8 @@ class ContactFilterPolicy:
                              recheck=self.recheck, shrink=self.shrink,
                              risk_plausible=self.risk_plausible,
                              risk_plausible_final=self.risk_plausible_final,
-                             rocking=self.rocking, whole_search=self.whole_search)
+                             rocking=self.rocking, whole_search=self.whole_search,
+                             chord_share=self.chord_share)
 
     def act(self, obs: NDArray[np.float32], info: dict[str, Any]) -> NDArray[np.float64]:
         pose = np.asarray(obs[-POSE_SIZE:], dtype=float)
