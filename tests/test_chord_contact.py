@@ -93,3 +93,28 @@ def test_the_mixture_costs_a_point_contact_at_most_its_share(share: float) -> No
             assert mixed >= point + np.log1p(-share) - 1e-9 and mixed < point
         else:
             assert mixed > point + 1.0
+
+
+def test_a_hole_past_the_starts_clamp_is_reached_after_a_regrasp() -> None:
+    """Randomized, the table's episode 24 (seed 0): a corner start (|o| = 13.2 mm) whose
+    re-grasp puts the tip a further 3.3 mm off, so the hole lies 16.4 mm from the start, more
+    than the capture radius past the 14 mm clamp around the start: clamped there (as the
+    rocking-rescan policy is, which finds the hole to 0.1 mm and runs out of probes) no move
+    can insert. With `reach_past_start` (contact-filter-chord) the move is kept, the
+    posterior's mean error putting the commanded pose within the limit, and the peg inserts
+    (measured: 6 probes)."""
+    from learners.evaluation.evaluate import ProtocolConfig, protocol_episodes, run_episode
+    from learners.policies.core import make_policy
+    from peg_env.env import PegInHoleEnv
+
+    config = build_config("randomized", mode="hover", observe_pose=True, tilt_action=True)
+    seed, options = protocol_episodes("known-location", 200, 0, ProtocolConfig())[24]
+    env = PegInHoleEnv(config)
+    _, info = env.reset(seed=seed, options=options or None)
+    hole_from_start = np.hypot(*(np.asarray(info["offset"]) + env._tip_shift
+                                 - env._taught_shift))
+    clamp = config.episode.divergence_limit_m - 1e-3
+    assert hole_from_start - clamp > Geometry.from_config(config).capture_radius_m
+    policy = make_policy("contact-filter-chord", ContactFilterModel.load(MODEL), config)
+    record = run_episode(env, policy, "known-location", 24, seed, options)
+    assert record.success, record.failure

@@ -270,9 +270,10 @@ CONTACT_FILTER_ABLATION = {
     "contact-filter-rocking-rescan": {**_RAMPED, "rocking": True, "whole_search": True},
     # + a crossing contact's support read anywhere on the chord between the rim's crossings
     # of the hole's edge, as a mixture with the point (`ContactFilter`'s `chord_share`;
-    # results/CONTACT_FILTER.md, "the chord contact")
+    # results/CONTACT_FILTER.md, "the chord contact"), and a move to a hole more than 14 mm
+    # from the start (after a re-grasp) kept where the posterior puts it within the limit
     "contact-filter-chord": {**_RAMPED, "rocking": True, "whole_search": True,
-                             "chord_share": CHORD_SHARE},
+                             "chord_share": CHORD_SHARE, "reach_past_start": True},
 }
 POLICY_NAMES = ("lfd", "analytic", "gp-sign", "gp-regression", "gp-transient", "spiral", "rl",
                 *CONTACT_FILTER_ABLATION, "oracle")

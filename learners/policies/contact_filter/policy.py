@@ -45,7 +45,9 @@ class ContactFilterPolicy:
     `risk_plausible_final`: `ContactFilter`); `rocking`: rocking probes among the candidates
     (`episode.tilt_action`, which `evaluate_policies` switches on for it: the action is then
     (dx, dy, rx, ry)); `whole_search`: the filter searches the whole history again after
-    each probe (`ContactFilter._search_whole_history`). Deterministic: the
+    each probe (`ContactFilter._search_whole_history`); `chord_share`: `ContactFilter`'s;
+    `reach_past_start`: a move beyond the 14 mm clamp around the start is kept when the
+    posterior's mean error puts it within the limit of the taught pose. Deterministic: the
     particles are drawn from `seed` at every `reset`. Reads `obs[:6]` (the wrench) and
     `obs[-6:]` (the pose, `episode.observe_pose`); nothing from `info`."""
 
@@ -59,8 +61,10 @@ class ContactFilterPolicy:
                  guard: bool = False, half_steps: bool = False, recheck: bool = False,
                  shrink: bool = False, risk_plausible: float = RISK_PLAUSIBLE,
                  risk_plausible_final: float | None = None, rocking: bool = False,
-                 whole_search: bool = False, chord_share: float = 0.0) -> None:
+                 whole_search: bool = False, chord_share: float = 0.0,
+                 reach_past_start: bool = False) -> None:
         self.whole_search, self.chord_share = whole_search, chord_share
+        self.reach_past_start = reach_past_start
         self.guard, self.half_steps, self.recheck = guard, half_steps, recheck
         self.rocking = self.needs_tilt = rocking
         self.shrink, self.risk_plausible = shrink, risk_plausible
@@ -102,6 +106,15 @@ class ContactFilterPolicy:
                              rocking=self.rocking, whole_search=self.whole_search,
                              chord_share=self.chord_share)
 
+    def _within_limit(self, target: NDArray[np.float64], limit: float) -> bool:
+        """Whether the move `target` keeps the commanded pose within `limit` of the taught
+        pose under the posterior's mean error o (the env's divergence rule). Why
+        (`reach_past_start`): after a re-grasp the hole lies at the tip's shift from where o
+        puts it, up to 16 mm from the start on the randomized rows, and a move clamped to
+        14 mm of the start stops short of it (results/CONTACT_FILTER.md, the chord contact)."""
+        f = self.filter
+        return bool(np.hypot(*(f.weights() @ f.particles[:, 0:2] + target)) <= limit)
+
     def act(self, obs: NDArray[np.float32], info: dict[str, Any]) -> NDArray[np.float64]:
         pose = np.asarray(obs[-POSE_SIZE:], dtype=float)
         if self._reference is None:  # the reset's hover pose: probe at the estimate first
@@ -116,8 +129,8 @@ class ContactFilterPolicy:
         target = self.filter.best_target(self.candidates, self.active, safe)
         limit = self.config.episode.divergence_limit_m - 1e-3
         size = np.hypot(*target)
-        if size > limit:  # never command past the divergence limit around the estimate
-            target *= limit / size
+        if size > limit and not (self.reach_past_start and self._within_limit(target, limit)):
+            target *= limit / size  # never command past the divergence limit around the estimate
         bound = self.config.episode.max_action_m
         tool = pose[0:2] - (tilt_flange_shift(self._tilt, length) if self.rocking else 0.0)
         move = np.clip(self._reference + target - tool, -bound, bound)
