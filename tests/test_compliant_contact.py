@@ -64,7 +64,7 @@ def test_the_projection_is_the_least_energy_rest(case: int) -> None:
     def energy(theta: np.ndarray) -> float:
         return 0.5 * float(theta @ theta) / c + _support_function(s - theta, u)
 
-    p, value, slope = compliant_support(s[None], np.array([c]), u[None], GEOMETRY)
+    p, value, slope, _ = compliant_support(s[None], np.array([c]), u[None], GEOMETRY)
     theta = c * p[0]
     best = min((minimize(energy, x0, method="Nelder-Mead",
                          options={"xatol": 1e-8, "fatol": 1e-12, "maxiter": 4000})

@@ -107,6 +107,12 @@ def _nearest_on_chord(support: NDArray[np.float64], measured: NDArray[np.float64
     return out, length
 
 
+def _summed(place: NDArray[np.float64], direction: NDArray[np.float64] | None
+            ) -> NDArray[np.float64]:
+    """A support reading's log-likelihood from its terms (`ContactFilter._support_loglik`)."""
+    return place if direction is None else place + direction
+
+
 def _systematic(logw: NDArray[np.float64], rng: np.random.Generator) -> NDArray[np.int64]:
     """Systematic resampling indices (less resampling noise than multinomial draws)."""
     w = np.exp(logw - logw.max())
@@ -300,38 +306,38 @@ class ContactFilter:
         sigma = self.spread * m.support_std_m(self.config, r.force_n, beta, flat_grasp)
         # the direction's noise: the sensor's, and a flat contact's grasp-offset share
         noise = np.hypot(support_noise_m(self.config, r.force_n), beta * flat_grasp)
+        floor = np.log(m.outlier_fraction_ / span ** 2)  # no contact: an outlier's density
+        place, direction = self._support_loglik(r.support, support, sigma, noise)
         if self.chord_share <= 0:  # the point contact alone (added in this order: as before)
-            err = np.hypot(*(r.support - support).T)
-            out += np.where(contact, robust_log_density(err, sigma, m.outlier_fraction_, 2,
-                                                        span),
-                            np.log(m.outlier_fraction_ / span ** 2))
-            if m.direction_kappa_ > 0:
-                out += np.where(contact, m.direction_loglik(r.support, support, noise), 0.0)
+            out += np.where(contact, place, floor)
+            if direction is not None:
+                out += np.where(contact, direction, 0.0)
             return out
         # a crossing contact's face may rest anywhere on its chord (`_nearest_on_chord`): a
         # mixture of the point and a density spread along the chord's length
-        terms = self._support_loglik(r.support, support, sigma, noise)
+        terms = _summed(place, direction)
         near, chord_m = _nearest_on_chord(support, r.support, p, beta)
         root = np.sqrt(2.0 * np.pi) * sigma
-        spread = self._support_loglik(r.support, near, sigma, noise) - np.log(
+        spread = _summed(*self._support_loglik(r.support, near, sigma, noise)) - np.log(
             np.maximum(chord_m, root) / root)
         terms = np.where(p.crossing, np.logaddexp(np.log1p(-self.chord_share) + terms,
                                                   np.log(self.chord_share) + spread), terms)
-        out += np.where(contact, terms, np.log(m.outlier_fraction_ / span ** 2))
+        out += np.where(contact, terms, floor)
         return out
 
     def _support_loglik(self, measured: NDArray[np.float64], support: NDArray[np.float64],
                         sigma: NDArray[np.float64], noise: NDArray[np.float64]
-                        ) -> NDArray[np.float64]:
-        """The measured support point's log-likelihood about each predicted `support`: its
-        place (robust, spread `sigma`) and, with a fitted concentration, its direction."""
+                        ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+        """The measured support point's log-likelihood about each predicted `support`, in
+        its two terms: its place (robust, spread `sigma`) and, with a fitted concentration,
+        its direction (None without one)."""
         m = self.model
         err = np.hypot(*(measured - support).T)
-        value = robust_log_density(err, sigma, m.outlier_fraction_, 2,
+        place = robust_log_density(err, sigma, m.outlier_fraction_, 2,
                                    2 * self.geometry.peg_radius_m)
-        if m.direction_kappa_ > 0:
-            value = value + m.direction_loglik(measured, support, noise)
-        return value
+        if m.direction_kappa_ <= 0:
+            return place, None
+        return place, m.direction_loglik(measured, support, noise)
 
     def _compliance(self, x: NDArray[np.float64], force_n: float
                     ) -> NDArray[np.float64] | None:

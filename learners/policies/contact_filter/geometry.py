@@ -163,7 +163,7 @@ def contact_model(u: NDArray[np.float64], hole_tilt: NDArray[np.float64],
     if compliance is not None and np.any(compliance > 0):
         turned = (compliance > 0) & ~fits
         c = compliance[turned]
-        p, value, slope = compliant_support(s[turned], c, u[turned], geometry)
+        p, value, slope, on_chord = compliant_support(s[turned], c, u[turned], geometry)
         height[turned] = value - np.einsum("ij,ij->i", a_grad[turned], u[turned])
         balance = np.zeros_like(point)
         point, s_norm = point.copy(), s_norm.copy()
@@ -171,8 +171,7 @@ def contact_model(u: NDArray[np.float64], hole_tilt: NDArray[np.float64],
         # a face the wrist has laid flat presses where its moment balances (p), spread
         # about it by the flat contact's own lever
         crossing = crossing.copy()  # a turned face rests on the chord where p lies on it
-        crossing[turned] = cross[turned] & (np.abs(np.einsum("ij,ij->i", p, u_hat[turned])
-                                                   + x[turned]) < 1e-9)
+        crossing[turned] = on_chord
         return ContactPrediction(height, point, centroid + balance, s_norm, fits, balance,
                                  crossing, chord)
     return ContactPrediction(height, point, centroid, s_norm, fits, crossing=crossing,
@@ -181,10 +180,12 @@ def contact_model(u: NDArray[np.float64], hole_tilt: NDArray[np.float64],
 
 def compliant_support(s: NDArray[np.float64], compliance: NDArray[np.float64],
                       u: NDArray[np.float64], geometry: Geometry
-                      ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """The support point p (m), the contact value (φ·p, m) and the turned face's slope |φ|
-    of a face whose wrist turns under the contact's moment, for relative slopes `s`
-    (P, 2), compliances c (P,; rad/m, `contact_model`) and tips at `u` over the hole.
+                      ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                                 NDArray[np.bool_]]:
+    """The support point p (m), the contact value (φ·p, m), the turned face's slope |φ| and
+    whether p lies on the chord of a face whose wrist turns under the contact's moment, for
+    relative slopes `s` (P, 2), compliances c (P,; rad/m, `contact_model`) and tips at `u`
+    over the hole.
 
     Why a projection: the wrist turns the face by θ = c p (the moment F p over the stiffness
     k), so its slope becomes φ = s − θ, and it rests where the spring's energy ½ k |θ|² plus
@@ -211,9 +212,10 @@ def compliant_support(s: NDArray[np.float64], compliance: NDArray[np.float64],
     disc_ok = np.einsum("ij,ij->i", on_disc, u_hat) >= -x - 1e-12
     gap_disc = np.where(disc_ok, np.hypot(*(q - on_disc).T), np.inf)
     gap_chord = np.where(cross, np.hypot(*(q - on_chord).T), np.inf)
-    p = np.where((gap_chord < gap_disc)[:, None], on_chord, on_disc)
+    chord = gap_chord < gap_disc
+    p = np.where(chord[:, None], on_chord, on_disc)
     phi = s - compliance[:, None] * p
-    return p, np.einsum("ij,ij->i", phi, p), np.hypot(phi[:, 0], phi[:, 1])
+    return p, np.einsum("ij,ij->i", phi, p), np.hypot(phi[:, 0], phi[:, 1]), chord
 
 
 def tip_shift(grasp_offset: NDArray[np.float64], grasp_tilt: NDArray[np.float64],
