@@ -455,14 +455,21 @@ def evaluate_command(
     except (OSError, ValueError, TypeError, yaml.YAMLError) as exc:
         raise typer.BadParameter(" ".join(str(exc).split())) from exc
     progress = _ProgressBars(lambda name: f"{protocol}/{name}", unit="episode")
+    # every option that shapes the numbers, so that the header reproduces them
+    command = " ".join(["pih evaluate", *(f"--policy {p}" for p in policy),
+                        f"--protocol {protocol}", f"--episodes {n}", f"--seed {seed}",
+                        *([f"--config {config}"] if config else []),
+                        *(f"--set {pair}" for pair in set_ or []),
+                        *([f"--model {model}"] if model else []),
+                        *([f"--protocols {protocols}"] if protocols else []),
+                        *(["--force"] if force else [])])
 
     with _command_errors((EvaluationError,), "interrupted; nothing was written", progress):
         got = evaluate_policies(
             resolved, policy, protocol, n, seed, protocols=protocol_config, model_path=model,
             force=force, workers=workers, results=results,
             stem=f"eval_{protocol}_{'+'.join(policy)}", minari_dataset=minari,
-            header=f"Command: pih evaluate {' '.join('--policy ' + p for p in policy)} "
-                   f"--protocol {protocol} --episodes {n} --seed {seed}\n\n",
+            header=f"Command: {command}\n\nConfig hash: `{resolved.config_hash()}`\n\n",
             progress=progress, video=video, video_episodes=video_episodes)
     typer.echo(markdown_table(got.summaries))
     typer.echo(f"wrote {got.json_path} and {got.md_path.name}")
