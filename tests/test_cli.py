@@ -187,7 +187,6 @@ def test_evaluate_gives_the_same_episodes_for_any_worker_count(tmp_path: Path) -
     assert episodes["1"] == episodes["2"] and len(episodes["1"]) == 2
 
 
-
 def test_evaluate_header_is_the_whole_command(tmp_path: Path) -> None:
     """The Markdown names every option that shapes its numbers (a table whose header drops
     --config or --set cannot be reproduced from it), and the config's hash."""
@@ -201,6 +200,7 @@ def test_evaluate_header_is_the_whole_command(tmp_path: Path) -> None:
     assert lines[0] == ("Command: pih evaluate --policy lfd --protocol known-location "
                         "--episodes 1 --seed 3 --config tilted --set mode=hover")
     assert lines[2] == f"Config hash: `{build_config('tilted', mode='hover').config_hash()}`"
+
 
 @pytest.mark.parametrize(("extra", "message"), [
     (["--policy", "telepathy"], "unknown policy 'telepathy'"),
