@@ -973,6 +973,45 @@ def rl_study_command(
                f"({len(study['methods'])} method(s) × {len(study['seeds'])} seed(s))")
 
 
+@app.command("rl-report")
+def rl_report_command(
+    sources: Annotated[list[str], typer.Argument(
+        help="Results folders of earlier `pih rl-study` runs (or their rl_study.json), each "
+             "optionally with the methods to take: FOLDER:METHOD[,METHOD], e.g. "
+             "results/rl_final:sac results/rl_final_ppo_lsi.", show_default=False)],
+    results: Annotated[Path, typer.Option(
+        help="Folder for the combined RL.md, fig_rl_vs_gp.png and rl_study.json (its "
+             "rl_notes.md, if any, is included).")] = Path("results"),
+    sample_efficiency: Annotated[Path | None, typer.Option(
+        help="GP rows to compare with (default RESULTS/sample_efficiency.json).")] = None,
+) -> None:
+    """One RL report from the finished runs of several `pih rl-study` reports.
+
+    Methods trained by separate commands (their own hyper-parameters, seeds run as separate
+    processes) are reported together without training or evaluating anything again: the
+    curves come from each report's rl_study.json, which must have evaluated alike (config
+    hash, probe budget, checkpoint interval, episodes, evaluation seed). RL.md names the
+    command that trained each method.
+    """
+    from learners.models.rl import RLError
+    from learners.studies.rl_study import merge_rl_studies, write_rl_report
+
+    parsed: list[tuple[Path, list[str] | None]] = []
+    for source in sources:
+        folder, _, methods = source.partition(":")
+        parsed.append((Path(folder), [m for m in methods.split(",") if m] or None))
+    command = " ".join(["pih rl-report", *sources,
+                        *([f"--results {results}"] if results != Path("results") else []),
+                        *([f"--sample-efficiency {sample_efficiency}"]
+                          if sample_efficiency else [])])
+    with _command_errors((RLError,), "interrupted; rerun the same command (each file is "
+                         "written whole or not at all)"):
+        study = merge_rl_studies(parsed, command)
+        write_rl_report(study, results, sample_efficiency, study.get("gp_preset"))
+    typer.echo(f"wrote {results / 'RL.md'}, fig_rl_vs_gp.png and rl_study.json "
+               f"({', '.join(study['methods'])}; {len(study['seeds'])} seed(s))")
+
+
 @app.command("rl-search")
 def rl_search_command(
     algo: Annotated[str, typer.Option(help="sac or ppo.")] = "sac",

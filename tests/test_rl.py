@@ -448,3 +448,40 @@ def test_study_takes_finished_runs_from_its_report_when_their_folders_are_gone(
     older = run_rl_study(tmp_path / "e", probes=60, report_only=True, **common)
     assert not (tmp_path / "e").exists()
     assert older["runs"]["sac"]["0"]["points"] == longer["runs"]["sac"]["0"]["points"]
+
+
+def test_report_combines_studies_trained_by_separate_commands(tmp_path) -> None:
+    """`pih rl-report` reports methods trained by separate `pih rl-study` commands together,
+    with each run's curve as its own study measured it and the command that trained it; it
+    refuses sources evaluated differently and a method given by two sources."""
+    from learners.studies.rl_study import run_rl_study
+
+    common = {"seeds": [0], "probes": 40, "eval_every": 20, "episodes": 2, "config": TASK,
+              "stage": lambda _: None}
+    sac = run_rl_study(tmp_path / "runs", tmp_path / "a", ["sac"],
+                       hyperparameters={"sac": TINY["sac"]}, command="train sac", **common)
+    ppo = run_rl_study(tmp_path / "runs", tmp_path / "b", ["ppo"],
+                       hyperparameters={"ppo": TINY["ppo"]}, command="train ppo", **common)
+    out = tmp_path / "both"
+    result = runner.invoke(app, ["rl-report", str(tmp_path / "a"), f"{tmp_path / 'b'}:ppo",
+                                 "--results", str(out)])
+    assert result.exit_code == 0, result.output
+    both = json.loads((out / "rl_study.json").read_text())
+    assert both["methods"] == ["sac", "ppo"] and both["seeds"] == [0]
+    assert both["runs"]["sac"] == sac["runs"]["sac"] and both["runs"]["ppo"] == ppo["runs"]["ppo"]
+    md = (out / "RL.md").read_text()
+    assert "- sac: `train sac`" in md and "- ppo: `train ppo`" in md
+    assert "| rl-sac | 90% first |" in md and "| rl-ppo | 90% first |" in md
+    assert "Partial" not in md
+    assert_one_line_error(runner.invoke(app, ["rl-report", str(tmp_path / "a"),
+                                              str(tmp_path / "a")]),
+                          "is in more than one source")
+    assert_one_line_error(runner.invoke(app, ["rl-report", f"{tmp_path / 'a'}:ppo"]),
+                          "no method ['ppo']")
+    assert_one_line_error(runner.invoke(app, ["rl-report", str(tmp_path / "missing")]),
+                          "no rl_study.json there")
+    run_rl_study(tmp_path / "runs3", tmp_path / "c", ["ppo"],
+                 hyperparameters={"ppo": TINY["ppo"]}, **{**common, "episodes": 3})
+    assert_one_line_error(runner.invoke(app, ["rl-report", str(tmp_path / "a"),
+                                              str(tmp_path / "c")]),
+                          "episodes 3 against 2")

@@ -243,6 +243,63 @@ def read_diagnostics(run_path: Path) -> list[dict[str, Any]]:
             for p in sorted(folder.glob("diag_*.json"))]
 
 
+MERGE_KEYS = ("config_hash", "probes", "eval_every", "episodes", "eval_seed")
+
+
+def merge_rl_studies(sources: Sequence[tuple[Path, Sequence[str] | None]],
+                     command: str = "") -> dict[str, Any]:
+    """One study from the finished runs of several `rl_study.json` reports, for a report of
+    final runs that were trained by separate `pih rl-study` commands (each with its own
+    hyper-parameters). Each source is (results folder or its rl_study.json, the methods to
+    take from it, None: all). Why: methods trained at different settings cannot come from one
+    `pih rl-study` command, and retraining them to report them together costs hours. The
+    sources must have evaluated alike (configuration, budget, checkpoint interval, episodes,
+    evaluation seed), or their curves are not comparable; a method may come from one source
+    only."""
+    from learners.models.rl import RLError
+
+    if not sources:
+        raise RLError("name at least one rl_study.json (or the results folder holding it)")
+    merged: dict[str, Any] | None = None
+    runs: dict[str, dict[str, Any]] = {}
+    taken: list[dict[str, Any]] = []
+    for where, methods in sources:
+        path = Path(where) / STUDY_FILE if Path(where).is_dir() else Path(where)
+        if not path.is_file():
+            raise RLError(f"{where}: no {STUDY_FILE} there (run `pih rl-study` into it first)")
+        study = json.loads(path.read_text(encoding="utf-8"))
+        chosen = list(study["runs"]) if methods is None else list(methods)
+        unknown = [m for m in chosen if m not in study["runs"]]
+        if unknown:
+            raise RLError(f"{path}: no method {unknown} (it has {list(study['runs'])})")
+        if merged is None:
+            merged = {k: study[k] for k in (*MERGE_KEYS, "config")}
+            merged["gp_preset"] = study.get("gp_preset")
+        differ = [k for k in MERGE_KEYS if study[k] != merged[k]]
+        if differ:
+            raise RLError(f"{path} was evaluated differently from the first source ("
+                          + ", ".join(f"{k} {study[k]} against {merged[k]}" for k in differ)
+                          + "): its curves cannot be compared")
+        repeated = [m for m in chosen if m in runs]
+        if repeated:
+            raise RLError(f"method {repeated} is in more than one source: pick one with "
+                          f"FOLDER:METHOD")
+        for m in chosen:
+            runs[m] = study["runs"][m]
+        taken.append({"source": str(path), "command": study.get("command", ""),
+                      "methods": chosen})
+    assert merged is not None
+    settings = [run["settings"] for seeds in runs.values() for run in seeds.values()]
+    histories = {s.get("history") for s in settings if s.get("memory") == "stack"}
+    return {"schema_version": 2, "command": command,
+            "algos": sorted({s["algo"] for s in settings}),
+            "memories": sorted({s.get("memory", "none") for s in settings}),
+            "history": histories.pop() if len(histories) == 1 else None,
+            "methods": list(runs),
+            "seeds": sorted({int(seed) for seeds in runs.values() for seed in seeds}),
+            **merged, "runs": runs, "sources": taken}
+
+
 def write_rl_report(study: dict[str, Any], results: Path,
                     sample_efficiency: Path | None = None,
                     gp_preset: str | None = None) -> dict[str, Path]:
@@ -318,6 +375,12 @@ def rl_report(full: dict[str, Any], source: Path) -> str:
         memory = s.get("memory", "none") + (f" (k={s['history']})" if s.get("history") else "")
         lines.append(f"- {algo}: {s['workers']} worker(s); memory {memory}; {hp}.")
     lines.append("")
+    if full.get("sources"):
+        lines += ["Collected from the reports of the commands that trained them (each "
+                  "reproduces its methods' runs):", ""]
+        lines += [f"- {', '.join(t['methods'])}: `{t['command']}` (`{t['source']}`)"
+                  for t in full["sources"]]
+        lines.append("")
     if full["gp_source"]:
         gp_probe = full.get("gp_probe")
         lines += [f"GP policies from `{full['gp_source']}` (`pih sweep`): success against "
