@@ -527,7 +527,7 @@ def plot_rl_vs_gp(rl: dict[str, dict[int, list[dict[str, Any]]]],
     from learners.reporting import figures
 
     plt = figures.plt
-    fig, ax = plt.subplots(figsize=(8, 5))
+    fig, ax = plt.subplots(figsize=(10, 5))
     colours = iter(plt.rcParams["axes.prop_cycle"].by_key()["color"] * 3)
     for method, seeds in {**rl, **gp}.items():
         colour = next(colours)
@@ -562,7 +562,8 @@ def plot_rl_vs_gp(rl: dict[str, dict[int, list[dict[str, Any]]]],
     for t in THRESHOLDS:
         ax.axhline(t, color="k", lw=0.6, ls=":")
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8, loc="lower right")
+    # beside the axes: with several methods a legend inside covers the curves' late points
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     title = "RL against GP policies" if gp else \
         "RL learning curves (no sample_efficiency.json: GP not drawn)"
     ax.set_title(title)
