@@ -7,6 +7,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from shlex import quote
 from typing import Annotated, Any
 
 import typer
@@ -459,7 +460,7 @@ def evaluate_command(
     command = " ".join(["pih evaluate", *(f"--policy {p}" for p in policy),
                         f"--protocol {protocol}", f"--episodes {n}", f"--seed {seed}",
                         *([f"--config {config}"] if config else []),
-                        *(f"--set {pair}" for pair in set_ or []),
+                        *(f"--set {quote(pair)}" for pair in set_ or []),
                         *([f"--model {model}"] if model else []),
                         *([f"--protocols {protocols}"] if protocols else []),
                         *(["--force"] if force else [])])
@@ -534,7 +535,7 @@ def reproduce(
 
     command = " ".join(["pih reproduce", *(["--quick"] if quick else []),
                         *([f"--config {config}"] if config else []),
-                        *(f"--set {pair}" for pair in set_ or []), f"--seed {seed}"])
+                        *(f"--set {quote(pair)}" for pair in set_ or []), f"--seed {seed}"])
     with _command_errors((FileExistsError, DatasetError),
                          "interrupted; rerun with --resume to reuse the finished datasets",
                          progress):
@@ -609,7 +610,7 @@ def variants(
                         *([f"--probes {probes}"] if probes else []),
                         *(f"--variant {v}" for v in variant or []),
                         *([f"--config {config}"] if config else []),
-                        *(f"--set {pair}" for pair in set_ or [])])
+                        *(f"--set {quote(pair)}" for pair in set_ or [])])
     with _command_errors((DatasetError,), "interrupted; the finished stages are kept: rerun "
                          "the same command to resume", progress):
         try:
@@ -855,7 +856,7 @@ def train_rl_command(
         training_s = sum(h["wall_s"] for h in run.state["history"] if h["start"] >= start_probes)
         typer.echo(f"trained {trained} probes in {wall:.0f} s ({trained / training_s:.1f} "
                    f"probes/s while training, {workers} worker(s)); {run.probes_done} in total")
-    sets = [f"--set model={contact_model}", f"--set mode={approach}", *(f"--set {p}" for p in
+    sets = [f"--set model={contact_model}", f"--set mode={approach}", *(f"--set {quote(p)}" for p in
                                                                         set_ or [])]
     if memory == "correction":
         sets.append("--set observe_correction=true")
@@ -956,9 +957,9 @@ def rl_study_command(
                         *([f"--tuned {tuned}"] if tuned else []),
                         *([f"--sample-efficiency {sample_efficiency}"]
                           if sample_efficiency else []),
-                        *(f"--hp {p}" for p in hp or []),
+                        *(f"--hp {quote(p)}" for p in hp or []),
                         *([f"--config {config}"] if config else []),
-                        *(f"--set {p}" for p in set_ or []),
+                        *(f"--set {quote(p)}" for p in set_ or []),
                         *([f"--out {out}"] if out != Path("runs/rl") else []),
                         *([f"--results {results}"] if results != Path("results") else [])])
     progress = _ProgressBars(leave=False)
@@ -1000,7 +1001,7 @@ def rl_report_command(
     for source in sources:
         folder, _, methods = source.partition(":")
         parsed.append((Path(folder), [m for m in methods.split(",") if m] or None))
-    command = " ".join(["pih rl-report", *sources,
+    command = " ".join(["pih rl-report", *map(quote, sources),
                         *([f"--results {results}"] if results != Path("results") else []),
                         *([f"--sample-efficiency {sample_efficiency}"]
                           if sample_efficiency else [])])
@@ -1085,7 +1086,7 @@ def rl_search_command(
                         *(f"--also-search {name}" for name in also_search or []),
                         f"--contact-model {contact_model}",
                         f"--approach {approach}", *([f"--config {config}"] if config else []),
-                        *(f"--set {p}" for p in set_ or []),
+                        *(f"--set {quote(p)}" for p in set_ or []),
                         *([f"--out {out}"] if out != Path("runs/rl-search") else []),
                         *([f"--results {results}"] if results != Path("results") else [])])
     with _command_errors((RLError, SearchError), "interrupted; finished trials are kept and "

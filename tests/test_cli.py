@@ -190,16 +190,21 @@ def test_evaluate_gives_the_same_episodes_for_any_worker_count(tmp_path: Path) -
 def test_evaluate_header_is_the_whole_command(tmp_path: Path) -> None:
     """The Markdown names every option that shapes its numbers (a table whose header drops
     --config or --set cannot be reproduced from it), and the config's hash."""
+    import shlex
+
     from peg_env.config import build_config
 
+    shift = "grasp_offset_m=[0.001, 0.0]"  # a value with a space: the header quotes it
     got = runner.invoke(app, ["evaluate", "--policy", "lfd", "--episodes", "1", "--seed", "3",
-                              "--config", "tilted", "--set", "mode=hover", "--workers", "1",
-                              "--results", str(tmp_path)])
+                              "--config", "tilted", "--set", "mode=hover", "--set", shift,
+                              "--workers", "1", "--results", str(tmp_path)])
     assert got.exit_code == 0, got.output
     lines = (tmp_path / "eval_known-location_lfd.md").read_text().splitlines()
     assert lines[0] == ("Command: pih evaluate --policy lfd --protocol known-location "
-                        "--episodes 1 --seed 3 --config tilted --set mode=hover")
-    assert lines[2] == f"Config hash: `{build_config('tilted', mode='hover').config_hash()}`"
+                        f"--episodes 1 --seed 3 --config tilted --set mode=hover --set '{shift}'")
+    assert shlex.split(lines[0].removeprefix("Command: "))[-2:] == ["--set", shift]
+    expected = build_config("tilted", mode="hover", grasp_offset_m=[0.001, 0.0])
+    assert lines[2] == f"Config hash: `{expected.config_hash()}`"
 
 
 @pytest.mark.parametrize(("extra", "message"), [
