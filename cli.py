@@ -7,6 +7,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from shlex import join as shell_join
 from shlex import quote
 from typing import Annotated, Any
 
@@ -290,8 +291,6 @@ def _resume_command(out: Path, n: int, seed: int, traces: bool, chunk_size: int,
                     hole_region: tuple[float, float] | None = None) -> str:
     """The exact `pih collect` command that finishes an interrupted collection: every option
     that shapes the plan (size, seed, traces, chunk size, config, overrides) is repeated."""
-    import shlex
-
     words = ["pih", "collect", "--out", str(out), "--n", str(n), "--seed", str(seed),
              "--chunk-size", str(chunk_size)]
     if traces:
@@ -302,7 +301,7 @@ def _resume_command(out: Path, n: int, seed: int, traces: bool, chunk_size: int,
         words += ["--config", str(config)]
     for pair in sets or []:
         words += ["--set", pair]
-    return shlex.join([*words, "--resume"])
+    return shell_join([*words, "--resume"])
 
 
 @app.command()
