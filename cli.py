@@ -400,7 +400,9 @@ def evaluate_command(
              "contact-filter-rocking-rescan are the ramped and the rocking policy whose filter "
              "searches the whole history again after each probe; contact-filter-chord is "
              "the rocking-rescan policy reading a crossing contact's support anywhere on "
-             "the chord across the hole's edge), "
+             "the chord across the hole's edge; contact-filter-calibrated is the chord "
+             "policy with its readings' spreads widened by half and, where the robot does "
+             "not re-grasp between episodes, the grasp calibrated across them), "
              "oracle (knows where the peg tip is: a ceiling, not a method). Repeatable.")],
     protocol: Annotated[str, typer.Option(
         help="known-location (error U[-R,R]^2 at the nominal hole) or moving-hole (hole in a "

@@ -152,6 +152,8 @@ def run_episode(env: PegInHoleEnv, policy: Any, protocol: str, episode: int, see
                 action = np.concatenate([action, np.zeros(2)])  # level: as without the key
             obs, _, terminated, truncated, info = env.step(action)
             done = terminated or truncated
+        if hasattr(policy, "end_episode"):  # a policy that learns across episodes
+            policy.end_episode(bool(info["inserted"]))
     elapsed = info["sim_time"] - approach_time
     return EpisodeRecord(
         policy=policy.name, protocol=protocol, episode=episode, seed=seed,

@@ -274,6 +274,11 @@ CONTACT_FILTER_ABLATION = {
     # from the start (after a re-grasp) kept where the posterior puts it within the limit
     "contact-filter-chord": {**_RAMPED, "rocking": True, "whole_search": True,
                              "chord_share": CHORD_SHARE, "reach_past_start": True},
+    # + the grasp calibrated across the episodes of a cell that does not re-grasp
+    # (`contact_filter.calibration`), and the readings' spreads widened by half
+    "contact-filter-calibrated": {**_RAMPED, "rocking": True, "whole_search": True,
+                                  "chord_share": CHORD_SHARE, "reach_past_start": True,
+                                  "calibrate_grasp": True, "spread": 1.5},
 }
 POLICY_NAMES = ("lfd", "analytic", "gp-sign", "gp-regression", "gp-transient", "spiral", "rl",
                 *CONTACT_FILTER_ABLATION, "oracle")

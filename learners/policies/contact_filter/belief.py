@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from learners.policies.contact_filter.calibration import GraspCalibration
 from learners.policies.contact_filter.geometry import (
     ContactPrediction,
     Geometry,
@@ -136,6 +137,9 @@ class Prior:
     # a soft wrist's compliance about the contact, 1 / (k + `contact_turn_stiffness`),
     # log-uniform in (lo, hi) (rad/(N·m)); None: not an unknown
     compliance: tuple[float, float] | None = None
+    # the grasp calibrated over the episodes since the last re-grasp (`calibration`): a
+    # Gaussian over the grasp components, always present; None: the flat prior above
+    grasp: GraspCalibration | None = None
 
     @classmethod
     def for_config(cls, config: PegInHoleConfig, margin: float = 1.5,
@@ -179,14 +183,30 @@ class Prior:
             lo, hi = np.log(self.compliance)
             out[:, COMPLIANCE] = out[:, 8] * np.exp(rng.uniform(lo, hi, n))
             free[:, COMPLIANCE] = out[:, 8] > 0.5
+        if self.grasp is not None:
+            grasp, free[:, 4:8] = self.grasp.sample(n, rng, always=present >= 1.0)
+            out[:, 4:8] = self._onto_discs(grasp)
+            out[:, 9] = 0.0  # not re-grasped: the grasp the pose was taught with
         return out, free
+
+    def _onto_discs(self, grasp: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Grasp vectors (P, 4) pulled radially into the prior's discs (a calibration's
+        Gaussian tail past a bound would otherwise give particles of zero prior)."""
+        out = grasp.copy()
+        for k, bound in ((0, self.grasp_tilt_rad), (2, self.grasp_offset_m)):
+            size = np.hypot(out[:, k], out[:, k + 1])
+            scale = np.minimum(1.0, 0.999 * bound / np.maximum(size, 1e-15))
+            out[:, k:k + 2] *= scale[:, None]
+        return out
 
     def log_density(self, x: NDArray[np.float64], free: NDArray[np.bool_]
                     ) -> NDArray[np.float64]:
         """Log prior density (up to a constant) of the free nuisance vectors: -log|v| each
         (a size uniform over [0, bound] in a uniform direction), -inf outside the bounds."""
         out = np.where(self.inside(x), 0.0, -np.inf)
-        for k in (2, 4, 6):
+        if self.grasp is not None:
+            out += self.grasp.log_density(x[:, 4:8], free[:, 4:8])
+        for k in ((2,) if self.grasp is not None else (2, 4, 6)):
             size = np.hypot(x[:, k], x[:, k + 1])
             out -= np.where(free[:, k], np.log(np.maximum(size, 1e-12)), 0.0)
         if self.compliance is not None:
@@ -617,15 +637,25 @@ class ContactFilter:
         group = self.rng.integers(0, 5, n)
         fresh, fresh_free = self.prior.sample(n, self.rng, present=1.0)
         proposal, proposal_free = x.copy(), free.copy()
+        # with a calibrated grasp, turning its groups on or off is weighed by the calibration's
+        # prior odds (the fresh value is drawn from it, so only the odds stay in the ratio)
+        calibrated = self.prior.grasp
+        log_odds = np.zeros(n)
         for g, k in enumerate((2, 4, 6)):
             pick = group == g
             on = pick & ~free[:, k]
             off = pick & free[:, k]
+            if calibrated is not None and k != 2:
+                p = calibrated.present[(k - 4) // 2]
+                log_odds += np.where(on, np.log(p / (1 - p)), 0.0)
+                log_odds += np.where(off, np.log((1 - p) / p), 0.0)
             proposal[on, k:k + 2] = fresh[on, k:k + 2]
             proposal_free[on, k:k + 2] = True
             proposal[off, k:k + 2] = 0.0
             proposal_free[off, k:k + 2] = False
         for g, k in ((3, 8), (4, 9)):
+            if calibrated is not None and k == 9:  # not re-grasped (`GraspCalibration`)
+                continue
             pick = group == g
             proposal[pick, k] = 1.0 - x[pick, k]
         if x.shape[1] > COMPLIANCE:  # a wrist turned soft takes a compliance from the prior
@@ -635,7 +665,7 @@ class ContactFilter:
         del fresh_free
         new_prev, new_inc = self._split_loglik(proposal)
         accept = (np.log(self.rng.random(n)) < new_prev + power * new_inc
-                  - previous - power * increment)
+                  - previous - power * increment + log_odds)
         return (np.where(accept[:, None], proposal, x),
                 np.where(accept[:, None], proposal_free, free),
                 np.where(accept, new_prev, previous), np.where(accept, new_inc, increment))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -9,6 +10,10 @@ from numpy.typing import NDArray
 
 from learners.data.probe_sequences import POSE_SIZE, collect_sequences
 from learners.policies.contact_filter.belief import RISK_PLAUSIBLE, ContactFilter, Prior
+from learners.policies.contact_filter.calibration import (
+    GraspCalibration,
+    calibrate_from_insertion,
+)
 from learners.policies.contact_filter.geometry import Geometry
 from learners.policies.contact_filter.measurement import ContactFilterModel, read_probe
 from peg_env.config import PegInHoleConfig, at_cad_geometry, build_config
@@ -47,9 +52,13 @@ class ContactFilterPolicy:
     (dx, dy, rx, ry)); `whole_search`: the filter searches the whole history again after
     each probe (`ContactFilter._search_whole_history`); `chord_share`: `ContactFilter`'s;
     `reach_past_start`: a move beyond the 14 mm clamp around the start is kept when the
-    posterior's mean error puts it within the limit of the taught pose. Deterministic: the
-    particles are drawn from `seed` at every `reset`. Reads `obs[:6]` (the wrench) and
-    `obs[-6:]` (the pose, `episode.observe_pose`); nothing from `info`."""
+    posterior's mean error puts it within the limit of the taught pose; `calibrate_grasp`:
+    on a cell that does not re-grasp between episodes, the grasp's posterior after each
+    inserted episode is the next episode's prior over it (`calibration`; `end_episode`), so
+    the episodes' order matters and each evaluation worker calibrates on its own share.
+    Deterministic: the particles are drawn from `seed` at every `reset`. Reads `obs[:6]` (the
+    wrench) and `obs[-6:]` (the pose, `episode.observe_pose`); nothing from `info`, and from
+    the episode's end only whether the peg went in."""
 
     name = "contact-filter"
     needs_pose = True
@@ -62,8 +71,14 @@ class ContactFilterPolicy:
                  shrink: bool = False, risk_plausible: float = RISK_PLAUSIBLE,
                  risk_plausible_final: float | None = None, rocking: bool = False,
                  whole_search: bool = False, chord_share: float = 0.0,
-                 reach_past_start: bool = False) -> None:
+                 reach_past_start: bool = False, calibrate_grasp: bool = False) -> None:
         self.whole_search, self.chord_share = whole_search, chord_share
+        # the robot knows whether it re-grasps between episodes (the variation's grasp draws)
+        v = config.variation
+        self.calibrate_grasp = calibrate_grasp and not (v.grasp_offset_max_m > 0
+                                                        or v.grasp_tilt_max_rad > 0)
+        self.calibration: GraspCalibration | None = None
+        self.calibrated_episodes = 0  # inserted episodes the calibration combines
         self.reach_past_start = reach_past_start
         self.guard, self.half_steps, self.recheck = guard, half_steps, recheck
         self.rocking = self.needs_tilt = rocking
@@ -94,7 +109,24 @@ class ContactFilterPolicy:
         self._rng = np.random.default_rng(self.seed)
         self._reference: NDArray[np.float64] | None = None
         self._tilt = np.zeros(2)  # the wrist's tilt for the probe just read (rad)
+        self._moved = np.zeros(2)  # the tip's commanded move from the reset's pose (m)
+        if self.calibrate_grasp:
+            self.prior = replace(self.prior, grasp=self.calibration)
         self.filter = self._new_filter()
+
+    def end_episode(self, inserted: bool) -> None:
+        """The episode is over (`inserted`: the peg went in, which the robot senses). With
+        `calibrate_grasp`, an insertion updates the grasp's calibration: the filter's last
+        belief, kept where it puts the hole under the probe that inserted."""
+        if not (self.calibrate_grasp and inserted and self.filter.readings):
+            return
+        f = self.filter
+        u = f.tip_over_hole(f.particles) + self._moved
+        here = np.hypot(u[:, 0], u[:, 1]) < self.geometry.capture_radius_m
+        calibration = calibrate_from_insertion(f.particles, f.free, f.weights(), here)
+        if calibration is not None:
+            self.calibration = calibration
+            self.calibrated_episodes += 1
 
     def _new_filter(self) -> ContactFilter:
         return ContactFilter(self.model, self.config, self.prior, self.n_particles, self._rng,
@@ -134,6 +166,7 @@ class ContactFilterPolicy:
         bound = self.config.episode.max_action_m
         tool = pose[0:2] - (tilt_flange_shift(self._tilt, length) if self.rocking else 0.0)
         move = np.clip(self._reference + target - tool, -bound, bound)
+        self._moved = tool + move - self._reference
         if not self.rocking:
             return move
         self._tilt = self.filter.last_tilt.copy()
