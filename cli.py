@@ -1014,6 +1014,24 @@ def rl_report_command(
                f"({', '.join(study['methods'])}; {len(study['seeds'])} seed(s))")
 
 
+@app.command("results-readme")
+def results_readme_command(
+    results: Annotated[Path, typer.Option(
+        help="The results folder whose README.md to rewrite.")] = Path("results"),
+) -> None:
+    """Rewrite RESULTS/README.md from the study files in the folder, nothing run.
+
+    The studies rewrite it themselves when they finish; this is for records written by
+    `pih evaluate --results RESULTS/contact_filter_<suffix>/ROW` (the contact-filter policies
+    measured row by row), which does not.
+    """
+    from learners.reporting.results_readme import write_results_readme
+
+    if not results.is_dir():
+        raise typer.BadParameter(f"{results} is not a folder", param_hint="--results")
+    typer.echo(f"wrote {write_results_readme(results)}")
+
+
 @app.command("rl-search")
 def rl_search_command(
     algo: Annotated[str, typer.Option(help="sac or ppo.")] = "sac",

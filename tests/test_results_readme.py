@@ -5,7 +5,13 @@ from __future__ import annotations
 from pathlib import Path
 
 from learners.evaluation.evaluate import wilson_interval
-from learners.reporting.results_readme import grasp_claim, render, variants_section
+from learners.reporting.results_readme import (
+    FILTER_ROWS,
+    grasp_claim,
+    per_row_section,
+    render,
+    variants_section,
+)
 
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 
@@ -125,3 +131,21 @@ def test_contact_filter_section_states_the_target_row_by_row() -> None:
     assert "| tight-0.2 | 195/200 [0.90, 1.00] | – |" in text
     assert "| total | 585 | 395 |" in text
     assert "contact-filter 2, contact-filter-ramped 2 of 3." in text
+
+
+def _summary(successes: int) -> dict:
+    return {"episodes": 200, "successes": successes, "success_rate": successes / 200,
+            "wilson95": list(wilson_interval(successes, 200)),
+            "probes_per_success": {"mean": 3.5}}
+
+
+def test_the_row_by_row_section_names_the_rows_below_the_target_and_those_not_run() -> None:
+    full = {row: _summary(200) for row in FILTER_ROWS}
+    short = {**full, "grasp-offset": _summary(194)}
+    del short["tilted"]
+    text = "\n".join(per_row_section({"contact-filter-a": full, "contact-filter-b": short}))
+    assert "- contact-filter-a, target 97.5% in every row: met in all 11 rows run." in text
+    assert ("- contact-filter-b, target 97.5% in every row: below it in grasp-offset; "
+            "not run: tilted.") in text
+    assert "| grasp-offset | 200/200 [0.98, 1.00] (3.50) | 194/200" in text
+    assert "| total | 2200/2200 | 1994/2000 |" in text

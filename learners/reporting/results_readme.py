@@ -52,6 +52,9 @@ def render(results: Path) -> str:
         lines += contact_filter_section(table, _load(results / "contact_filter_ablation.json"),
                                         _load(results / "contact_filter_extrapolation.json"),
                                         guarded)
+    per_row = {policy: _row_records(results, policy) for policy in PER_ROW_POLICIES}
+    if any(per_row.values()):
+        lines += per_row_section({p: rows for p, rows in per_row.items() if rows})
     sensor = _load(results / "sensor_robustness.json")
     if sensor is not None:
         lines += sensor_section(sensor)
@@ -68,6 +71,62 @@ def render(results: Path) -> str:
 TARGET_RATE = 0.975  # issue 20: every row of clearance >= 0.2 mm
 # The contact filter's guarded variants with a table of their own (contact_filter_<v>_table.json)
 GUARDED_VARIANTS = ("cautious", "ramped")
+
+
+# Contact-filter policies measured by one `pih evaluate` run per row, not by a sweep: their
+# records sit in results/contact_filter_<suffix>/<row>/eval_known-location_<policy>.json.
+PER_ROW_POLICIES = ("contact-filter-chord", "contact-filter-calibrated")
+FILTER_ROWS = ("base", "tilted", "grasp-shift", "grasp-offset", "grasp-random", "soft-wrist",
+               "friction", "real-sensor", "tight-0.2", "tight-0.2-chamfer", "randomized")
+
+
+def _row_records(results: Path, policy: str) -> dict[str, dict[str, Any]]:
+    """`policy`'s known-location summary per row, from its per-row records (rows missing
+    are left out)."""
+    folder = results / ("contact_filter_" + policy.removeprefix("contact-filter-"))
+    out = {}
+    for row in FILTER_ROWS:
+        data = _load(folder / row / f"eval_known-location_{policy}.json")
+        if data is not None:
+            out[row] = data["summaries"][0]
+    return out
+
+
+def per_row_section(per_row: dict[str, dict[str, dict[str, Any]]]) -> list[str]:
+    """The contact-filter policies run row by row (`PER_ROW_POLICIES`): successes with the
+    Wilson 95 % interval and probes per insertion, each against the target."""
+    policies = list(per_row)
+    lines = ["## The contact filter, row by row: " + ", ".join(policies), "",
+             "One `pih evaluate --policy POLICY --config ROW --episodes 200 --seed 0 --set "
+             "approach.mode=hover --model results/contact_filter/model_nominal.json` per row "
+             "(the tight rows with their own fits), the records in "
+             "`results/contact_filter_<suffix>/ROW/`; method and mechanism: "
+             "`CONTACT_FILTER.md`. Success with Wilson 95 % interval (probes per insertion):",
+             "", "| row | " + " | ".join(policies) + " |", "|---|" + "---|" * len(policies)]
+
+    def cell(s: dict[str, Any] | None) -> str:
+        if s is None:
+            return "–"
+        lo, hi = s["wilson95"]
+        return (f"{s['successes']}/{s['episodes']} [{lo:.2f}, {hi:.2f}] "
+                f"({s['probes_per_success']['mean']:.2f})")
+
+    for row in FILTER_ROWS:
+        lines.append(f"| {'nominal' if row == 'base' else row} | "
+                     + " | ".join(cell(per_row[p].get(row)) for p in policies) + " |")
+    lines += ["| total | " + " | ".join(
+        f"{sum(s['successes'] for s in per_row[p].values())}/"
+        f"{sum(s['episodes'] for s in per_row[p].values())}" for p in policies) + " |", ""]
+    for p in policies:
+        rows = per_row[p]
+        below = [("nominal" if r == "base" else r) for r, s in rows.items()
+                 if s["success_rate"] < TARGET_RATE]
+        missing = [("nominal" if r == "base" else r) for r in FILTER_ROWS if r not in rows]
+        verdict = (f"below it in {', '.join(below)}" if below
+                   else f"met in all {len(rows)} rows run")
+        lines.append(f"- {p}, target {TARGET_RATE:.1%} in every row: {verdict}"
+                     + (f"; not run: {', '.join(missing)}." if missing else "."))
+    return lines + [""]
 
 
 def _cell(row: dict[str, Any]) -> str:
