@@ -111,16 +111,23 @@ def _episodes(config_name: str, count: int) -> list[tuple[int, dict]]:
     raise AssertionError("too few near starts")
 
 
-def test_the_policy_learns_a_fixed_grasp_from_the_episodes_it_inserts() -> None:
-    config = build_config("grasp-offset", mode="hover", observe_pose=True, tilt_action=True)
+def _calibrated_run(config_name: str, count: int) -> tuple[object, list]:
+    config = build_config(config_name, mode="hover", observe_pose=True, tilt_action=True)
     policy = make_policy("contact-filter-calibrated", ContactFilterModel.load(MODEL), config)
     env = PegInHoleEnv(config)
-    assert policy.calibrate_grasp and policy.calibration is None
-    policy.end_episode(False)  # nothing read yet, nothing inserted: nothing learned
-    assert policy.calibration is None
-    for k, (seed, options) in enumerate(_episodes("grasp-offset", 2)):
-        record = run_episode(env, policy, "known-location", k, seed, options)
-        assert record.success
+    records = [run_episode(env, policy, "known-location", k, seed, options)
+               for k, (seed, options) in enumerate(_episodes(config_name, count))]
+    return policy, records
+
+
+def test_the_policy_learns_a_fixed_grasp_from_the_episodes_it_inserts() -> None:
+    config = build_config("grasp-offset", mode="hover", observe_pose=True, tilt_action=True)
+    fresh = make_policy("contact-filter-calibrated", ContactFilterModel.load(MODEL), config)
+    assert fresh.calibrate_grasp and fresh.calibration is None
+    fresh.end_episode(False)  # nothing read yet, nothing inserted: nothing learned
+    assert fresh.calibration is None
+    policy, records = _calibrated_run("grasp-offset", 2)
+    assert all(r.success for r in records)
     cal = policy.calibration
     assert cal is not None and policy.calibrated_episodes == 2
     assert np.hypot(*(cal.mean[2:4] - [0.003, 0.0])) < 5e-4
@@ -129,13 +136,28 @@ def test_the_policy_learns_a_fixed_grasp_from_the_episodes_it_inserts() -> None:
     assert policy.calibration is cal
     policy.reset()
     assert policy.filter.prior.grasp is cal
+    # deterministic: the same episodes again give the same calibration, bit for bit
+    again, repeated = _calibrated_run("grasp-offset", 2)
+    assert [r.probes for r in repeated] == [r.probes for r in records]
+    np.testing.assert_array_equal(again.calibration.mean, cal.mean)
+    np.testing.assert_array_equal(again.calibration.std, cal.std)
 
 
 def test_a_cell_that_regrasps_every_episode_is_never_calibrated() -> None:
-    config = build_config("grasp-random", mode="hover", observe_pose=True, tilt_action=True)
-    policy = make_policy("contact-filter-calibrated", ContactFilterModel.load(MODEL), config)
-    env = PegInHoleEnv(config)
-    seed, options = _episodes("grasp-random", 1)[0]
-    run_episode(env, policy, "known-location", 0, seed, options)
+    policy, _ = _calibrated_run("grasp-random", 1)
     assert not policy.calibrate_grasp and policy.calibration is None
     assert policy.filter.prior.grasp is None
+
+
+def test_an_evaluation_runs_a_calibrating_policy_in_order_whatever_the_workers(
+        tmp_path: Path) -> None:
+    """Sharded over workers, each would calibrate on its own share and the records would
+    depend on the worker count; in order in one process they do not."""
+    from learners.evaluation.evaluate import evaluate_policies
+
+    config = build_config("grasp-offset", mode="hover")
+    runs = [evaluate_policies(config, ["contact-filter-calibrated"], episodes=3,
+                              model_path=MODEL, workers=workers, results=tmp_path / str(workers))
+            for workers in (1, 2)]
+    one, two = ([(r.success, r.probes, r.episode_time_s) for r in run.records] for run in runs)
+    assert one == two

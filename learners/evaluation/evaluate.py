@@ -14,7 +14,10 @@ insertion (from the end of the approach), peak contact force, and failures by re
 `evaluate_policies` is the one evaluate-summarise-write loop (`pih evaluate`, `pih reproduce`).
 Every episode is a `reset(seed, options)` from a plan drawn up front, so with `workers=N` the plan
 is sharded over N spawned processes, each with its own env and policy, and the records are the
-same for any N. With `minari_dataset` the transitions are also written as a Minari dataset.
+same for any N. A policy that learns across episodes (`learns_across_episodes`, the calibrated
+contact filter) runs its plan in order in this process instead, and an interrupted run of it
+starts its episodes again, since each depends on the ones before. With `minari_dataset` the
+transitions are also written as a Minari dataset.
 """
 
 from __future__ import annotations
@@ -459,8 +462,9 @@ class _Runner:
             self._env.close()
 
     def run(self, name: str, protocol: str, plan: Plan, policy: Any,
-            progress: Callable[[int, int], None]) -> list[tuple[EpisodeRecord, Any]]:
-        if self.workers <= 1:  # this process's env and the caller's policy object
+            progress: Callable[[int, int], None], in_order: bool = False
+            ) -> list[tuple[EpisodeRecord, Any]]:
+        if self.workers <= 1 or in_order:  # this process's env and the caller's policy
             if self._env is None:
                 env = PegInHoleEnv(self.config)
                 self._env = EpisodeRecorder(env) if self.record else env
@@ -566,12 +570,15 @@ def evaluate_policies(config: PegInHoleConfig, policies: Sequence[str],
             kept = [EpisodeRecord(**reusable[key]) for key in
                     ((name, protocol, i, s) for i, s, _ in plan) if key in reusable]
             todo = [e for e in plan if (name, protocol, e[0], e[1]) not in reusable]
+            in_order = bool(getattr(built[name], "learns_across_episodes", False))
+            if in_order and kept and todo:  # its episodes depend on the earlier ones
+                kept, todo = [], plan
             done = len(kept)
             if progress:
                 progress(name, done, len(plan))
             got = runner.run(name, protocol, todo, built[name],
                              lambda d, t, n=name, k=done: progress(n, k + d, k + t)
-                             if progress else None) if todo else []
+                             if progress else None, in_order) if todo else []
             mine = sorted(kept + [record for record, _ in got], key=lambda r: r.episode)
             records += mine
             recorded += [episode for _, episode in got if episode is not None]

@@ -114,6 +114,12 @@ class ContactFilterPolicy:
             self.prior = replace(self.prior, grasp=self.calibration)
         self.filter = self._new_filter()
 
+    @property
+    def learns_across_episodes(self) -> bool:
+        """Whether an episode's actions depend on the episodes before it (`evaluate_policies`
+        then runs them in order, in one process)."""
+        return self.calibrate_grasp
+
     def end_episode(self, inserted: bool) -> None:
         """The episode is over (`inserted`: the peg went in, which the robot senses). With
         `calibrate_grasp`, an insertion updates the grasp's calibration: the filter's last
