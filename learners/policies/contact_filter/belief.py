@@ -137,8 +137,8 @@ class Prior:
     # a soft wrist's compliance about the contact, 1 / (k + `contact_turn_stiffness`),
     # log-uniform in (lo, hi) (rad/(N·m)); None: not an unknown
     compliance: tuple[float, float] | None = None
-    # the grasp calibrated over the episodes since the last re-grasp (`calibration`): a
-    # Gaussian over the grasp components, always present; None: the flat prior above
+    # the grasp calibrated over the episodes since the last re-grasp (`calibration`): each
+    # grasp group present with its share, then Gaussian; None: the flat prior above
     grasp: GraspCalibration | None = None
 
     @classmethod
@@ -630,7 +630,8 @@ class ContactFilter:
                            NDArray[np.float64]]:
         """Turn one nuisance of each particle on (a fresh draw from its prior) or off (zero),
         or flip a flag; accepted on the likelihood ratio alone (the prior proposes the new
-        value, and on and off are equally likely a priori). Why: without it a hypothesis
+        value, and on and off are equally likely a priori; a calibrated grasp adds its prior
+        odds, and keeps the re-grasp flag at 0). Why: without it a hypothesis
         (say, "the grasp is offset") that the first resamplings lose never comes back, and
         the filter can settle in a wrong one that its outlier term tolerates."""
         n = len(x)

@@ -55,7 +55,8 @@ class ContactFilterPolicy:
     posterior's mean error puts it within the limit of the taught pose; `calibrate_grasp`:
     on a cell that does not re-grasp between episodes, the grasp's posterior after each
     inserted episode is the next episode's prior over it (`calibration`; `end_episode`), so
-    the episodes' order matters and each evaluation worker calibrates on its own share.
+    the episodes' order matters (`learns_across_episodes`: `evaluate_policies` runs them in
+    order).
     Deterministic: the particles are drawn from `seed` at every `reset`. Reads `obs[:6]` (the
     wrench) and `obs[-6:]` (the pose, `episode.observe_pose`); nothing from `info`, and from
     the episode's end only whether the peg went in."""
@@ -78,7 +79,7 @@ class ContactFilterPolicy:
         self.calibrate_grasp = calibrate_grasp and not (v.grasp_offset_max_m > 0
                                                         or v.grasp_tilt_max_rad > 0)
         self.calibration: GraspCalibration | None = None
-        self.calibrated_episodes = 0  # inserted episodes the calibration combines
+        self.calibrated_episodes = 0  # inserted episodes that updated the calibration
         self.reach_past_start = reach_past_start
         self.guard, self.half_steps, self.recheck = guard, half_steps, recheck
         self.rocking = self.needs_tilt = rocking
