@@ -1,7 +1,8 @@
 """The grasp calibrated across episodes (learners/policies/contact_filter/calibration.py):
 the posterior it carries against its closed form, the prior it gives, and the policy learning a
 fixed grasp (grasp-offset: 3 mm along x, 2° toward +y) from the episodes it inserts, while a
-cell that re-grasps every episode is never calibrated.
+cell that re-grasps every episode is never calibrated; the far start the calibration is for;
+and an evaluation that runs a calibrating policy in order whatever its workers.
 
 What would make these fail: a calibration that is not the inserting particles' weighted
 moments, a prior that draws outside its discs or scores a draw other than the Gaussian's
@@ -161,3 +162,26 @@ def test_an_evaluation_runs_a_calibrating_policy_in_order_whatever_the_workers(
             for workers in (1, 2)]
     one, two = ([(r.success, r.probes, r.episode_time_s) for r in run.records] for run in runs)
     assert one == two
+
+
+def test_a_calibrated_grasp_keeps_a_far_start_from_diverging() -> None:
+    """Grasp-offset's episode 123 of the table's 200 (|o| = 12.6 mm), a first-move divergence
+    of the chord policy: from the randomized prior over the grasp this policy diverges on its
+    first move too (measured: 1 probe); with the grasp calibrated at the preset's (3 mm along
+    x, 2° toward +y, spread at the floors) it inserts (measured: 5 probes; episodes 68 and 168
+    alike, 3 and 5)."""
+    config = build_config("grasp-offset", mode="hover", observe_pose=True, tilt_action=True)
+    model = ContactFilterModel.load(MODEL)
+    env = PegInHoleEnv(config)
+    seed, options = protocol_episodes("known-location", 200, 0, ProtocolConfig())[123]
+    preset = GraspCalibration((PRESENT_BOUNDS[1], PRESENT_BOUNDS[1]),
+                              np.array([0.0, np.radians(2.0), 0.003, 0.0]),
+                              np.array([TILT_FLOOR_RAD] * 2 + [OFFSET_FLOOR_M] * 2))
+    outcomes = []
+    for calibration in (None, preset):
+        policy = make_policy("contact-filter-calibrated", model, config)
+        policy.calibration = calibration
+        outcomes.append(run_episode(env, policy, "known-location", 123, seed, options))
+    assert np.hypot(*outcomes[0].initial_offset_m) > 0.012
+    assert outcomes[0].failure == "diverged" and outcomes[0].probes == 1
+    assert outcomes[1].success
