@@ -149,3 +149,12 @@ def test_the_row_by_row_section_names_the_rows_below_the_target_and_those_not_ru
             "not run: tilted.") in text
     assert "| grasp-offset | 200/200 [0.98, 1.00] (3.50) | 194/200" in text
     assert "| total | 2200/2200 | 1994/2000 |" in text
+
+
+def test_a_second_seed_of_a_row_is_reported_pooled_with_the_first() -> None:
+    first = {row: _summary(200) for row in FILTER_ROWS}
+    first["randomized"] = _summary(196)
+    text = "\n".join(per_row_section({"contact-filter-a": first},
+                                      {"contact-filter-a": {"randomized": _summary(193)}}))
+    assert ("- contact-filter-a on randomized's episodes of seed 1: 193/200; pooled with seed 0 "
+            "389/400, 97.25% (below the target).") in text

@@ -54,7 +54,9 @@ def render(results: Path) -> str:
                                         guarded)
     per_row = {policy: _row_records(results, policy) for policy in PER_ROW_POLICIES}
     if any(per_row.values()):
-        lines += per_row_section({p: rows for p, rows in per_row.items() if rows})
+        again = {policy: _row_records(results, policy, "seed1") for policy in PER_ROW_POLICIES}
+        lines += per_row_section({p: rows for p, rows in per_row.items() if rows},
+                                 {p: rows for p, rows in again.items() if rows})
     sensor = _load(results / "sensor_robustness.json")
     if sensor is not None:
         lines += sensor_section(sensor)
@@ -80,10 +82,10 @@ FILTER_ROWS = ("base", "tilted", "grasp-shift", "grasp-offset", "grasp-random", 
                "friction", "real-sensor", "tight-0.2", "tight-0.2-chamfer", "randomized")
 
 
-def _row_records(results: Path, policy: str) -> dict[str, dict[str, Any]]:
+def _row_records(results: Path, policy: str, subfolder: str = "") -> dict[str, dict[str, Any]]:
     """`policy`'s known-location summary per row, from its per-row records (rows missing
-    are left out)."""
-    folder = results / ("contact_filter_" + policy.removeprefix("contact-filter-"))
+    are left out); `subfolder`: a further set of episodes (e.g. "seed1")."""
+    folder = results / ("contact_filter_" + policy.removeprefix("contact-filter-")) / subfolder
     out = {}
     for row in FILTER_ROWS:
         data = _load(folder / row / f"eval_known-location_{policy}.json")
@@ -92,9 +94,11 @@ def _row_records(results: Path, policy: str) -> dict[str, dict[str, Any]]:
     return out
 
 
-def per_row_section(per_row: dict[str, dict[str, dict[str, Any]]]) -> list[str]:
+def per_row_section(per_row: dict[str, dict[str, dict[str, Any]]],
+                    seed1: dict[str, dict[str, dict[str, Any]]] | None = None) -> list[str]:
     """The contact-filter policies run row by row (`PER_ROW_POLICIES`): successes with the
-    Wilson 95 % interval and probes per insertion, each against the target."""
+    Wilson 95 % interval and probes per insertion, each against the target; and the rows
+    run again on another 200 episodes (`seed1`, records in a `seed1/` subfolder), pooled."""
     policies = list(per_row)
     lines = ["## The contact filter, row by row: " + ", ".join(policies), "",
              "One `pih evaluate --policy POLICY --config ROW --episodes 200 --seed 0 --set "
@@ -126,6 +130,16 @@ def per_row_section(per_row: dict[str, dict[str, dict[str, Any]]]) -> list[str]:
                    else f"met in all {len(rows)} rows run")
         lines.append(f"- {p}, target {TARGET_RATE:.1%} in every row: {verdict}"
                      + (f"; not run: {', '.join(missing)}." if missing else "."))
+    for p, rows in (seed1 or {}).items():
+        for row, s in rows.items():
+            first = per_row.get(p, {}).get(row)
+            pooled = ""
+            if first is not None:
+                k, n = first["successes"] + s["successes"], first["episodes"] + s["episodes"]
+                side = "at or above" if k >= TARGET_RATE * n else "below"
+                pooled = f"; pooled with seed 0 {k}/{n}, {k / n:.2%} ({side} the target)"
+            lines.append(f"- {p} on {'nominal' if row == 'base' else row}'s episodes of seed 1: "
+                         f"{s['successes']}/{s['episodes']}{pooled}.")
     return lines + [""]
 
 
