@@ -82,6 +82,17 @@ FILTER_ROWS = ("base", "tilted", "grasp-shift", "grasp-offset", "grasp-random", 
                "friction", "real-sensor", "tight-0.2", "tight-0.2-chamfer", "randomized")
 
 
+def _row_label(row: str) -> str:
+    """A per-row record folder's row as the tables name it (`base` is the nominal row)."""
+    return "nominal" if row == "base" else row
+
+
+def _wilson_cell(summary: dict[str, Any]) -> str:
+    """successes/episodes [Wilson 95 % interval] of an evaluation summary."""
+    lo, hi = summary["wilson95"]
+    return f"{summary['successes']}/{summary['episodes']} [{lo:.2f}, {hi:.2f}]"
+
+
 def _row_records(results: Path, policy: str, subfolder: str = "") -> dict[str, dict[str, Any]]:
     """`policy`'s known-location summary per row, from its per-row records (rows missing
     are left out); `subfolder`: a further set of episodes (e.g. "seed1")."""
@@ -111,21 +122,18 @@ def per_row_section(per_row: dict[str, dict[str, dict[str, Any]]],
     def cell(s: dict[str, Any] | None) -> str:
         if s is None:
             return "–"
-        lo, hi = s["wilson95"]
-        return (f"{s['successes']}/{s['episodes']} [{lo:.2f}, {hi:.2f}] "
-                f"({s['probes_per_success']['mean']:.2f})")
+        return f"{_wilson_cell(s)} ({s['probes_per_success']['mean']:.2f})"
 
     for row in FILTER_ROWS:
-        lines.append(f"| {'nominal' if row == 'base' else row} | "
+        lines.append(f"| {_row_label(row)} | "
                      + " | ".join(cell(per_row[p].get(row)) for p in policies) + " |")
     lines += ["| total | " + " | ".join(
         f"{sum(s['successes'] for s in per_row[p].values())}/"
         f"{sum(s['episodes'] for s in per_row[p].values())}" for p in policies) + " |", ""]
     for p in policies:
         rows = per_row[p]
-        below = [("nominal" if r == "base" else r) for r, s in rows.items()
-                 if s["success_rate"] < TARGET_RATE]
-        missing = [("nominal" if r == "base" else r) for r in FILTER_ROWS if r not in rows]
+        below = [_row_label(r) for r, s in rows.items() if s["success_rate"] < TARGET_RATE]
+        missing = [_row_label(r) for r in FILTER_ROWS if r not in rows]
         verdict = (f"below it in {', '.join(below)}" if below
                    else f"met in all {len(rows)} rows run")
         lines.append(f"- {p}, target {TARGET_RATE:.1%} in every row: {verdict}"
@@ -138,7 +146,7 @@ def per_row_section(per_row: dict[str, dict[str, dict[str, Any]]],
                 k, n = first["successes"] + s["successes"], first["episodes"] + s["episodes"]
                 side = "at or above" if k >= TARGET_RATE * n else "below"
                 pooled = f"; pooled with seed 0 {k}/{n}, {k / n:.2%} ({side} the target)"
-            lines.append(f"- {p} on {'nominal' if row == 'base' else row}'s episodes of seed 1: "
+            lines.append(f"- {p} on {_row_label(row)}'s episodes of seed 1: "
                          f"{s['successes']}/{s['episodes']}{pooled}.")
     return lines + [""]
 
@@ -229,15 +237,11 @@ def sensor_table(rows: list[dict[str, Any]], label: Any, first: str = "sensor") 
     by = {(r["condition"], r["policy"]): r for r in rows}
     named = {r["condition"]: r for r in rows}
 
-    def cell(r: dict[str, Any]) -> str:
-        lo, hi = r["wilson95"]
-        return f"{r['successes']}/{r['episodes']} [{lo:.2f}, {hi:.2f}]"
-
     lines = [f"| {first} | " + " | ".join(SENSOR_POLICIES) + " |",
              "|---|" + "---|" * len(SENSOR_POLICIES)]
     for k in keys:
         lines.append(f"| {label(named[k])} | " + " | ".join(
-            cell(by[(k, p)]) if (k, p) in by else "–" for p in SENSOR_POLICIES) + " |")
+            _wilson_cell(by[(k, p)]) if (k, p) in by else "–" for p in SENSOR_POLICIES) + " |")
     return lines
 
 

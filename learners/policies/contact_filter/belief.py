@@ -686,12 +686,16 @@ class ContactFilter:
         height = (np.where(p.fits, 0.0, p.height) + self._flange_over_tip(x, tilt)
                   + m.height_offset_m_)
         if tilt is not None:
-            return (height, np.zeros((len(x), 2)),
-                    np.hypot(u[:, 0], u[:, 1]) < geo.capture_radius_m)
+            return height, np.zeros((len(x), 2)), self.inserts(u)
         beta = p.flat_share(m.flat_slope_)
         support = m.support_shift(tip_shift(x[:, 6:8], x[:, 4:6], geo.peg_length_m), u, beta,
                                   x[:, 8]) + p.support(m.flat_slope_)
-        return height, support, np.hypot(u[:, 0], u[:, 1]) < geo.capture_radius_m
+        return height, support, self.inserts(u)
+
+    def inserts(self, u: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Whether a tip at `u` over the hole (x y, m; `tip_over_hole` plus a move) goes in:
+        within the measured capture radius."""
+        return np.hypot(u[:, 0], u[:, 1]) < self.geometry.capture_radius_m
 
     def best_target(self, candidates: int, active: bool, safe_radius_m: float
                     ) -> NDArray[np.float64]:

@@ -128,8 +128,7 @@ class ContactFilterPolicy:
         if not (self.calibrate_grasp and inserted and self.filter.readings):
             return
         f = self.filter
-        u = f.tip_over_hole(f.particles) + self._moved
-        here = np.hypot(u[:, 0], u[:, 1]) < self.geometry.capture_radius_m
+        here = f.inserts(f.tip_over_hole(f.particles) + self._moved)
         calibration = calibrate_from_insertion(f.particles, f.free, f.weights(), here)
         if calibration is not None:
             self.calibration = calibration
