@@ -364,6 +364,10 @@ def fit_filter_command(
              "the spring's moment balances the contact's) and let the filter infer the "
              "wrist's compliance 1/k. Off by default until the table is run with it "
              "(results/CONTACT_FILTER.md, 'the compliant contact').")] = False,
+    wrist_height: Annotated[bool, typer.Option(
+        help="Fit the contact height's offset and spread per wrist (a soft wrist's contact "
+             "sits lower and scatters more) instead of pooled; the filter reads each "
+             "hypothesis' own (results/CONTACT_FILTER.md, 'the height per wrist').")] = False,
     config: ConfigOption = None,
     set_: SetOption = None,
 ) -> None:
@@ -379,7 +383,8 @@ def fit_filter_command(
     resolved = _config(config, set_)
     typer.echo(f"collecting {probes} probes under the randomized variation ...")
     model, _ = fit_filter(resolved, probes, seed, grasp_spread=grasp_spread,
-                          grasp_gain=grasp_gain, compliant=compliant)
+                          grasp_gain=grasp_gain, compliant=compliant,
+                          wrist_height=wrist_height)
     out.parent.mkdir(parents=True, exist_ok=True)
     model.save(out)
     fitted = {k: v for k, v in model.to_dict().items() if not k.startswith(("lever", "geom"))}

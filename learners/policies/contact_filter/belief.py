@@ -311,9 +311,9 @@ class ContactFilter:
         span = 2 * geo.peg_radius_m
         length = geo.peg_length_m
         if self.use_pose:
-            predicted = p.height + self._flange_over_tip(x, tilt) + m.height_offset_m_
+            predicted = p.height + self._flange_over_tip(x, tilt) + m.height_offset_m(x[:, 8])
             err = np.abs(r.flange_z - np.where(contact, predicted, 0.0))
-            out += np.where(contact, robust_log_density(err, self.spread * m.height_std_m_,
+            out += np.where(contact, robust_log_density(err, self.spread * m.height_std_m(x[:, 8]),
                                                          m.outlier_fraction_, 1, 1e-3),
                             np.log(m.outlier_fraction_ / 1e-3))
         if tilt is not None:
@@ -502,8 +502,9 @@ class ContactFilter:
         value = float(robust_log_density(np.array([3 * sigma]), sigma,
                                           m.outlier_fraction_, 2, span)[0])
         if self.use_pose:
-            value += float(robust_log_density(np.array([4 * self.spread * m.height_std_m_]),
-                                               self.spread * m.height_std_m_,
+            std = m.widest_height_std_m
+            value += float(robust_log_density(np.array([4 * self.spread * std]),
+                                               self.spread * std,
                                                m.outlier_fraction_, 1,
                                                1e-3)[0])
         return value
@@ -684,7 +685,7 @@ class ContactFilter:
         p = contact_model(u, x[:, 2:4], self._peg_tilt(x, tilt), geo, self.levers, x[:, 8],
                           self._compliance(x, gac_steady_force_n(self.config)))
         height = (np.where(p.fits, 0.0, p.height) + self._flange_over_tip(x, tilt)
-                  + m.height_offset_m_)
+                  + m.height_offset_m(x[:, 8]))
         if tilt is not None:
             return height, np.zeros((len(x), 2)), self.inserts(u)
         beta = p.flat_share(m.flat_slope_)

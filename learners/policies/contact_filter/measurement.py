@@ -175,15 +175,24 @@ class ContactFilterModel:
     and in the filter, reads a support's direction at the reading's own precision
     (`direction_log_density(measured_size=True)`) and the flat lever never falls below
     `LEVER_FLOOR_M` while the hole is under the face (`direction_reads_measured_size_`).
-    Off, the fit is fit 2's."""
+    Off, the fit is fit 2's.
+
+    `wrist_height` (off by default): the contact height's offset and spread fitted per wrist
+    (`height_by_wrist_m_`, read by `height_offset_m` and `height_std_m` with each
+    hypothesis' wrist flag). Why: a soft wrist turns the face under the contact's moment, so
+    its contact sits lower and scatters more (on the recipe's 1,200 probes: stiff spread 1.6 µm,
+    soft 8 µm, the soft offset 7 µm below the stiff), and one pooled spread is too tight for
+    the one and too loose for the other. Off, both wrists read the pooled values."""
 
     def __init__(self, flat_slopes: tuple[float, ...] = (1e-5, 3e-5, 1e-4, 3e-4, 1e-3, 3e-3),
                  outlier_sigmas: float = 4.0, knots: int = 15,
                  kappas: tuple[float, ...] = (0.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0,
                                                10000.0), grasp_spread: bool = False,
                  reading_direction: bool = True, grasp_gain: bool = False,
-                 compliant: bool = False) -> None:
+                 compliant: bool = False, wrist_height: bool = False) -> None:
         self.compliant = self.compliant_contact_ = compliant
+        self.wrist_height = wrist_height
+        self.height_by_wrist_m_: list[list[float]] | None = None
         self.grasp_gain = grasp_gain
         self.grasp_gain_ = [row[:] for row in UNFITTED_GRASP_GAIN]
         self.flat_slopes = flat_slopes
@@ -192,6 +201,29 @@ class ContactFilterModel:
         self.kappas = kappas
         self.outlier_sigmas = outlier_sigmas
         self.knots = knots
+
+    def height_offset_m(self, soft: NDArray[np.float64]) -> float | NDArray[np.float64]:
+        """The contact height's fitted offset (m) for hypotheses whose wrist flag is `soft`
+        (>= 0.5: turns under the moment): per wrist with `wrist_height`, else pooled."""
+        if self.height_by_wrist_m_ is None:
+            return self.height_offset_m_
+        (stiff, _), (turned, _) = self.height_by_wrist_m_
+        return np.where(np.asarray(soft) >= 0.5, turned, stiff)
+
+    def height_std_m(self, soft: NDArray[np.float64]) -> float | NDArray[np.float64]:
+        """The contact height's fitted spread (m), as `height_offset_m`."""
+        if self.height_by_wrist_m_ is None:
+            return self.height_std_m_
+        (_, stiff), (_, turned) = self.height_by_wrist_m_
+        return np.where(np.asarray(soft) >= 0.5, turned, stiff)
+
+    @property
+    def widest_height_std_m(self) -> float:
+        """The largest of the contact height's spreads (m): the misfit test's, which must not
+        call a reading unexplained that one wrist's spread explains."""
+        if self.height_by_wrist_m_ is None:
+            return self.height_std_m_
+        return max(std for _, std in self.height_by_wrist_m_)
 
     def support_std_m(self, config: PegInHoleConfig, force_n: float | NDArray[np.float64],
                       flat: float | NDArray[np.float64] = 0.0,
@@ -294,6 +326,8 @@ class ContactFilterModel:
         rise = pose[ok, 5] - prediction.height[ok] - length * np.cos(np.hypot(*state[ok, 2:4].T))
         self.height_offset_m_ = float(np.median(rise))
         self.height_std_m_ = float(1.4826 * np.median(np.abs(rise - self.height_offset_m_)))
+        self.height_by_wrist_m_ = (_height_by_wrist(rise, soft[ok] == 1) if self.wrist_height
+                                   else None)
         sensor = support_sensor_std_m(config, data["wrench"][ok, 2])
         span = 2 * geometry.peg_radius_m
         best = None
@@ -351,6 +385,9 @@ class ContactFilterModel:
         out["flat_grasp_spread_"] = [float(v) for v in self.flat_grasp_spread_]
         if self.compliant_contact_:  # absent: a file reads as rigid
             out["compliant_contact_"] = True
+        if self.height_by_wrist_m_ is not None:  # absent: one pooled height offset and spread
+            out["height_by_wrist_m_"] = [[float(v) for v in row]
+                                         for row in self.height_by_wrist_m_]
         if self.grasp_gain_ != UNFITTED_GRASP_GAIN:  # absent: a file reads as unfitted
             out["grasp_gain_"] = [[float(v) for v in row] for row in self.grasp_gain_]
         out["geometry_m_"] = [float(v) for v in self.geometry_m_]
@@ -380,6 +417,10 @@ class ContactFilterModel:
                              for row in values.get("grasp_gain_", UNFITTED_GRASP_GAIN)]
         model.compliant = model.compliant_contact_ = bool(values.get("compliant_contact_",
                                                                      False))
+        if "height_by_wrist_m_" in values:
+            model.wrist_height = True
+            model.height_by_wrist_m_ = [[float(v) for v in row]
+                                        for row in values["height_by_wrist_m_"]]
         model.geometry_m_ = [float(v) for v in values["geometry_m_"]]
         model.lever_d_m_ = np.asarray(values["lever_d_m_"], dtype=float)
         model.lever_m_ = np.asarray(values["lever_m_"], dtype=float)
@@ -388,6 +429,19 @@ class ContactFilterModel:
     @classmethod
     def load(cls, path: str | Path) -> ContactFilterModel:
         return cls.from_dict(json.loads(Path(path).read_text(encoding="utf-8")))
+
+
+def _height_by_wrist(rise: NDArray[np.float64], soft: NDArray[np.bool_]) -> list[list[float]]:
+    """The contact height's robust offset and spread (median, 1.4826 MAD; m) per wrist
+    (stiff, soft) from the fit's `rise` (flange height over the predicted contact less L cos g)."""
+    rows = []
+    for name, own in (("stiff", ~soft), ("soft", soft)):
+        if own.sum() < 10:
+            raise ValueError(f"wrist_height needs at least 10 contact probes on a {name} wrist, "
+                             f"got {own.sum()}: fit on the recipe (it draws both wrists)")
+        offset = float(np.median(rise[own]))
+        rows.append([offset, float(1.4826 * np.median(np.abs(rise[own] - offset)))])
+    return rows
 
 
 def fit_grasp_gain(residual: NDArray[np.float64], shift: NDArray[np.float64],

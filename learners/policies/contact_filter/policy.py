@@ -28,14 +28,16 @@ def recipe_config(config: PegInHoleConfig | None = None) -> PegInHoleConfig:
 
 
 def fit_filter(config: PegInHoleConfig | None = None, n_probes: int = 1200, seed: int = 0,
-               grasp_spread: bool = False, grasp_gain: bool = False, compliant: bool = False
+               grasp_spread: bool = False, grasp_gain: bool = False, compliant: bool = False,
+               wrist_height: bool = False
                ) -> tuple[ContactFilterModel, dict[str, NDArray[np.float64]]]:
     """The whole recipe: collect `n_probes` probes under `recipe_config(config)` and fit
-    (`grasp_spread`, `grasp_gain`, `compliant`: `ContactFilterModel`'s options)."""
+    (`grasp_spread`, `grasp_gain`, `compliant`, `wrist_height`: `ContactFilterModel`'s
+    options)."""
     recipe = recipe_config(config)
     data = collect_sequences(recipe, n_probes, seed)
     model = ContactFilterModel(grasp_spread=grasp_spread, grasp_gain=grasp_gain,
-                               compliant=compliant)
+                               compliant=compliant, wrist_height=wrist_height)
     return model.fit(data, recipe), data
 
 
