@@ -407,7 +407,8 @@ def evaluate_command(
              "the rocking-rescan policy reading a crossing contact's support anywhere on "
              "the chord across the hole's edge; contact-filter-calibrated is the chord "
              "policy with its readings' spreads widened by half and, where the robot does "
-             "not re-grasp between episodes, the grasp calibrated across them), "
+             "not re-grasp between episodes, the grasp calibrated across them; "
+             "contact-filter-wide the calibrated policy with them doubled, a trial), "
              "oracle (knows where the peg tip is: a ceiling, not a method). Repeatable.")],
     protocol: Annotated[str, typer.Option(
         help="known-location (error U[-R,R]^2 at the nominal hole) or moving-hole (hole in a "

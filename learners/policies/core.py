@@ -279,6 +279,11 @@ CONTACT_FILTER_ABLATION = {
     "contact-filter-calibrated": {**_RAMPED, "rocking": True, "whole_search": True,
                                   "chord_share": CHORD_SHARE, "reach_past_start": True,
                                   "calibrate_grasp": True, "spread": 1.5},
+    # the calibrated policy with the readings' spreads doubled (measured, not better on
+    # randomized: results/CONTACT_FILTER.md, "the readings read wider still")
+    "contact-filter-wide": {**_RAMPED, "rocking": True, "whole_search": True,
+                            "chord_share": CHORD_SHARE, "reach_past_start": True,
+                            "calibrate_grasp": True, "spread": 2.0},
 }
 POLICY_NAMES = ("lfd", "analytic", "gp-sign", "gp-regression", "gp-transient", "spiral", "rl",
                 *CONTACT_FILTER_ABLATION, "oracle")
