@@ -151,10 +151,16 @@ def test_the_row_by_row_section_names_the_rows_below_the_target_and_those_not_ru
     assert "| total | 2200/2200 | 1994/2000 |" in text
 
 
-def test_a_second_seed_of_a_row_is_reported_pooled_with_the_first() -> None:
+def test_further_seeds_of_a_row_are_reported_pooled_with_the_first() -> None:
     first = {row: _summary(200) for row in FILTER_ROWS}
     first["randomized"] = _summary(196)
-    text = "\n".join(per_row_section({"contact-filter-a": first},
-                                      {"contact-filter-a": {"randomized": _summary(193)}}))
-    assert ("- contact-filter-a on randomized's episodes of seed 1: 193/200; pooled with seed 0 "
-            "389/400, 97.25% (below the target).") in text
+    further = {1: {"contact-filter-a": {"randomized": _summary(193), "tilted": _summary(200)}},
+               2: {"contact-filter-a": {"randomized": _summary(198)}}}
+    text = "\n".join(per_row_section({"contact-filter-a": first}, further))
+    assert ("- contact-filter-a on randomized's further episodes: seed 1 193/200, seed 2 "
+            "198/200; pooled with seed 0 587/600, 97.83% (at or above the target).") in text
+    assert ("- contact-filter-a on tilted's further episodes: seed 1 200/200; pooled with "
+            "seed 0 400/400, 100.00% (at or above the target).") in text
+    only = "\n".join(per_row_section({"contact-filter-a": first},
+                                       {1: {"contact-filter-a": {"randomized": _summary(193)}}}))
+    assert "389/400, 97.25% (below the target)" in only

@@ -54,9 +54,11 @@ def render(results: Path) -> str:
                                         guarded)
     per_row = {policy: _row_records(results, policy) for policy in PER_ROW_POLICIES}
     if any(per_row.values()):
-        again = {policy: _row_records(results, policy, "seed1") for policy in PER_ROW_POLICIES}
+        again = {seed: {policy: _row_records(results, policy, f"seed{seed}")
+                        for policy in PER_ROW_POLICIES} for seed in FURTHER_SEEDS}
         lines += per_row_section({p: rows for p, rows in per_row.items() if rows},
-                                 {p: rows for p, rows in again.items() if rows})
+                                 {seed: {p: rows for p, rows in by_policy.items() if rows}
+                                  for seed, by_policy in again.items()})
     sensor = _load(results / "sensor_robustness.json")
     if sensor is not None:
         lines += sensor_section(sensor)
@@ -78,6 +80,8 @@ GUARDED_VARIANTS = ("cautious", "ramped")
 # Contact-filter policies measured by one `pih evaluate` run per row, not by a sweep: their
 # records sit in results/contact_filter_<suffix>/<row>/eval_known-location_<policy>.json.
 PER_ROW_POLICIES = ("contact-filter-chord", "contact-filter-calibrated")
+# further sets of 200 episodes of some rows, in results/contact_filter_<suffix>/seed<N>/<row>/
+FURTHER_SEEDS = (1, 2)
 FILTER_ROWS = ("base", "tilted", "grasp-shift", "grasp-offset", "grasp-random", "soft-wrist",
                "friction", "real-sensor", "tight-0.2", "tight-0.2-chamfer", "randomized")
 
@@ -106,10 +110,12 @@ def _row_records(results: Path, policy: str, subfolder: str = "") -> dict[str, d
 
 
 def per_row_section(per_row: dict[str, dict[str, dict[str, Any]]],
-                    seed1: dict[str, dict[str, dict[str, Any]]] | None = None) -> list[str]:
+                    further: dict[int, dict[str, dict[str, dict[str, Any]]]] | None = None
+                    ) -> list[str]:
     """The contact-filter policies run row by row (`PER_ROW_POLICIES`): successes with the
     Wilson 95 % interval and probes per insertion, each against the target; and the rows
-    run again on another 200 episodes (`seed1`, records in a `seed1/` subfolder), pooled."""
+    run again on further sets of 200 episodes (`further`: per seed, per policy, per row;
+    records in a `seed<N>/` subfolder), pooled with seed 0's."""
     policies = list(per_row)
     lines = ["## The contact filter, row by row: " + ", ".join(policies), "",
              "One `pih evaluate --policy POLICY --config ROW --episodes 200 --seed 0 --set "
@@ -138,16 +144,23 @@ def per_row_section(per_row: dict[str, dict[str, dict[str, Any]]],
                    else f"met in all {len(rows)} rows run")
         lines.append(f"- {p}, target {TARGET_RATE:.1%} in every row: {verdict}"
                      + (f"; not run: {', '.join(missing)}." if missing else "."))
-    for p, rows in (seed1 or {}).items():
-        for row, s in rows.items():
+    further = further or {}
+    for p in dict.fromkeys(p for by_policy in further.values() for p in by_policy):
+        for row in FILTER_ROWS:
+            runs = [(seed, by_policy[p][row]) for seed, by_policy in further.items()
+                    if row in by_policy.get(p, {})]
+            if not runs:
+                continue
+            each = ", ".join(f"seed {seed} {s['successes']}/{s['episodes']}"
+                             for seed, s in runs)
             first = per_row.get(p, {}).get(row)
             pooled = ""
             if first is not None:
-                k, n = first["successes"] + s["successes"], first["episodes"] + s["episodes"]
+                k = first["successes"] + sum(s["successes"] for _, s in runs)
+                n = first["episodes"] + sum(s["episodes"] for _, s in runs)
                 side = "at or above" if k >= TARGET_RATE * n else "below"
                 pooled = f"; pooled with seed 0 {k}/{n}, {k / n:.2%} ({side} the target)"
-            lines.append(f"- {p} on {_row_label(row)}'s episodes of seed 1: "
-                         f"{s['successes']}/{s['episodes']}{pooled}.")
+            lines.append(f"- {p} on {_row_label(row)}'s further episodes: {each}{pooled}.")
     return lines + [""]
 
 
