@@ -367,7 +367,8 @@ def fit_filter_command(
     wrist_height: Annotated[bool, typer.Option(
         help="Fit the contact height's offset and spread per wrist (a soft wrist's contact "
              "sits lower and scatters more) instead of pooled; the filter reads each "
-             "hypothesis' own (results/CONTACT_FILTER.md, 'the height per wrist').")] = False,
+             "hypothesis' own. Off by default: a better fit of the truth that inserted no "
+             "more (results/CONTACT_FILTER.md, 'the contact height per wrist').")] = False,
     config: ConfigOption = None,
     set_: SetOption = None,
 ) -> None:
@@ -408,7 +409,8 @@ def evaluate_command(
              "the chord across the hole's edge; contact-filter-calibrated is the chord "
              "policy with its readings' spreads widened by half and, where the robot does "
              "not re-grasp between episodes, the grasp calibrated across them; "
-             "contact-filter-wide the calibrated policy with them doubled, a trial), "
+             "contact-filter-wide the calibrated policy with them doubled, measured, not "
+             "better), "
              "oracle (knows where the peg tip is: a ceiling, not a method). Repeatable.")],
     protocol: Annotated[str, typer.Option(
         help="known-location (error U[-R,R]^2 at the nominal hole) or moving-hole (hole in a "

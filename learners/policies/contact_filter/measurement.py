@@ -180,7 +180,7 @@ class ContactFilterModel:
     `wrist_height` (off by default): the contact height's offset and spread fitted per wrist
     (`height_by_wrist_m_`, read by `height_offset_m` and `height_std_m` with each
     hypothesis' wrist flag). Why: a soft wrist turns the face under the contact's moment, so
-    its contact sits lower and scatters more (on the recipe's 1,200 probes: stiff spread 1.6 µm,
+    its contact sits lower and scatters more (on the recipe's 1,200 probes: stiff spread 1.2 µm,
     soft 8 µm, the soft offset 7 µm below the stiff), and one pooled spread is too tight for
     the one and too loose for the other. Off, both wrists read the pooled values."""
 
