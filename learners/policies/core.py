@@ -244,6 +244,9 @@ class SpiralSearchPolicy:
 # of the plausible set allowed past the limit, loosening to 25 % as the probes run out.
 _RAMPED = {"guard": True, "half_steps": True, "recheck": True, "shrink": True,
            "risk_plausible": 0.02, "risk_plausible_final": 0.25}
+_CHORD = {**_RAMPED, "rocking": True, "whole_search": True, "chord_share": CHORD_SHARE,
+          "reach_past_start": True}
+_CALIBRATED = {**_CHORD, "calibrate_grasp": True, "spread": 1.5}
 CONTACT_FILTER_ABLATION = {
     "contact-filter-one-wrench": {"use_history": False, "use_pose": False, "active": False},
     "contact-filter-pose": {"use_history": False, "use_pose": True, "active": False},
@@ -272,18 +275,13 @@ CONTACT_FILTER_ABLATION = {
     # of the hole's edge, as a mixture with the point (`ContactFilter`'s `chord_share`;
     # results/CONTACT_FILTER.md, "the chord contact"), and a move to a hole more than 14 mm
     # from the start (after a re-grasp) kept where the posterior puts it within the limit
-    "contact-filter-chord": {**_RAMPED, "rocking": True, "whole_search": True,
-                             "chord_share": CHORD_SHARE, "reach_past_start": True},
+    "contact-filter-chord": _CHORD,
     # + the grasp calibrated across the episodes of a cell that does not re-grasp
     # (`contact_filter.calibration`), and the readings' spreads widened by half
-    "contact-filter-calibrated": {**_RAMPED, "rocking": True, "whole_search": True,
-                                  "chord_share": CHORD_SHARE, "reach_past_start": True,
-                                  "calibrate_grasp": True, "spread": 1.5},
+    "contact-filter-calibrated": _CALIBRATED,
     # the calibrated policy with the readings' spreads doubled (measured, not better on
     # randomized: results/CONTACT_FILTER.md, "the readings read wider still")
-    "contact-filter-wide": {**_RAMPED, "rocking": True, "whole_search": True,
-                            "chord_share": CHORD_SHARE, "reach_past_start": True,
-                            "calibrate_grasp": True, "spread": 2.0},
+    "contact-filter-wide": {**_CALIBRATED, "spread": 2.0},
 }
 POLICY_NAMES = ("lfd", "analytic", "gp-sign", "gp-regression", "gp-transient", "spiral", "rl",
                 *CONTACT_FILTER_ABLATION, "oracle")

@@ -55,7 +55,7 @@ def render(results: Path) -> str:
     per_row = {policy: _row_records(results, policy) for policy in PER_ROW_POLICIES}
     if any(per_row.values()):
         again = {seed: {policy: _row_records(results, policy, f"seed{seed}")
-                        for policy in PER_ROW_POLICIES} for seed in FURTHER_SEEDS}
+                        for policy in PER_ROW_POLICIES} for seed in _further_seeds(results)}
         lines += per_row_section({p: rows for p, rows in per_row.items() if rows},
                                  {seed: {p: rows for p, rows in by_policy.items() if rows}
                                   for seed, by_policy in again.items()})
@@ -80,8 +80,6 @@ GUARDED_VARIANTS = ("cautious", "ramped")
 # Contact-filter policies measured by one `pih evaluate` run per row, not by a sweep: their
 # records sit in results/contact_filter_<suffix>/<row>/eval_known-location_<policy>.json.
 PER_ROW_POLICIES = ("contact-filter-chord", "contact-filter-calibrated")
-# further sets of 200 episodes of some rows, in results/contact_filter_<suffix>/seed<N>/<row>/
-FURTHER_SEEDS = (1, 2)
 FILTER_ROWS = ("base", "tilted", "grasp-shift", "grasp-offset", "grasp-random", "soft-wrist",
                "friction", "real-sensor", "tight-0.2", "tight-0.2-chamfer", "randomized")
 
@@ -97,10 +95,23 @@ def _wilson_cell(summary: dict[str, Any]) -> str:
     return f"{summary['successes']}/{summary['episodes']} [{lo:.2f}, {hi:.2f}]"
 
 
+def _further_seeds(results: Path) -> list[int]:
+    """The seeds of the further sets of episodes the per-row policies' rows were run on: the
+    `seed<N>` subfolders of their records (`_records_folder`; seed 0 is the folder itself)."""
+    return sorted({int(d.name[4:]) for policy in PER_ROW_POLICIES
+                   for d in _records_folder(results, policy).glob("seed*")
+                   if d.is_dir() and d.name[4:].isdigit() and int(d.name[4:]) > 0})
+
+
+def _records_folder(results: Path, policy: str) -> Path:
+    """Where `policy`'s per-row records sit: results/contact_filter_<suffix>/."""
+    return results / ("contact_filter_" + policy.removeprefix("contact-filter-"))
+
+
 def _row_records(results: Path, policy: str, subfolder: str = "") -> dict[str, dict[str, Any]]:
     """`policy`'s known-location summary per row, from its per-row records (rows missing
     are left out); `subfolder`: a further set of episodes (e.g. "seed1")."""
-    folder = results / ("contact_filter_" + policy.removeprefix("contact-filter-")) / subfolder
+    folder = _records_folder(results, policy) / subfolder
     out = {}
     for row in FILTER_ROWS:
         data = _load(folder / row / f"eval_known-location_{policy}.json")

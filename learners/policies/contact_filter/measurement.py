@@ -208,14 +208,14 @@ class ContactFilterModel:
         if self.height_by_wrist_m_ is None:
             return self.height_offset_m_
         (stiff, _), (turned, _) = self.height_by_wrist_m_
-        return np.where(np.asarray(soft) >= 0.5, turned, stiff)
+        return _by_wrist(soft, stiff, turned)
 
     def height_std_m(self, soft: NDArray[np.float64]) -> float | NDArray[np.float64]:
         """The contact height's fitted spread (m), as `height_offset_m`."""
         if self.height_by_wrist_m_ is None:
             return self.height_std_m_
         (_, stiff), (_, turned) = self.height_by_wrist_m_
-        return np.where(np.asarray(soft) >= 0.5, turned, stiff)
+        return _by_wrist(soft, stiff, turned)
 
     @property
     def widest_height_std_m(self) -> float:
@@ -246,8 +246,7 @@ class ContactFilterModel:
         that turns under the moment the grasp offset moves it by a share of the offset that
         the lever table does not hold (measured on the recipe: the residual grows to a median
         2.5 mm at offsets of 2.5-5 mm; 0.5 mm on a stiff wrist)."""
-        share = np.where(np.asarray(soft) >= 0.5, self.flat_grasp_spread_[1],
-                         self.flat_grasp_spread_[0])
+        share = _by_wrist(soft, *self.flat_grasp_spread_)
         return share * np.asarray(grasp_m)
 
     def support_shift(self, shift: NDArray[np.float64], u: NDArray[np.float64],
@@ -264,8 +263,7 @@ class ContactFilterModel:
         point: the whole shift."""
         if self.grasp_gain_ == UNFITTED_GRASP_GAIN:
             return shift
-        gains = np.where((np.asarray(soft) >= 0.5)[:, None], self.grasp_gain_[1],
-                         self.grasp_gain_[0])
+        gains = _by_wrist(np.asarray(soft)[:, None], *self.grasp_gain_)
         along, across = _along_across(shift, u)
         flat = np.asarray(flat)[:, None]
         return shift + flat * ((gains[:, 0:1] - 1.0) * along + (gains[:, 1:2] - 1.0) * across)
@@ -429,6 +427,12 @@ class ContactFilterModel:
     @classmethod
     def load(cls, path: str | Path) -> ContactFilterModel:
         return cls.from_dict(json.loads(Path(path).read_text(encoding="utf-8")))
+
+
+def _by_wrist(soft: float | NDArray[np.float64], stiff: Any, turned: Any) -> NDArray[Any]:
+    """Per hypothesis, the stiff wrist's value or, where its flag `soft` is >= 0.5 (the wrist
+    turns under the moment), the soft one's."""
+    return np.where(np.asarray(soft) >= 0.5, turned, stiff)
 
 
 def _height_by_wrist(rise: NDArray[np.float64], soft: NDArray[np.bool_]) -> list[list[float]]:
