@@ -410,7 +410,8 @@ def evaluate_command(
              "policy with its readings' spreads widened by half and, where the robot does "
              "not re-grasp between episodes, the grasp calibrated across them; "
              "contact-filter-wide the calibrated policy with them doubled, measured, not "
-             "better), "
+             "better; the calibrated policy's ablation: contact-filter-calibrated-one-wrench, "
+             "contact-filter-calibrated-pose, contact-filter-calibrated-history), "
              "oracle (knows where the peg tip is: a ceiling, not a method). Repeatable.")],
     protocol: Annotated[str, typer.Option(
         help="known-location (error U[-R,R]^2 at the nominal hole) or moving-hole (hole in a "
@@ -573,10 +574,16 @@ def variants(
         help="The sweep spec of the table (grid of variants, trainings, policies).")]
     = Path("configs/sweeps/variants.yaml"),
     filter_spec: Annotated[Path, typer.Option(
-        help="The contact filter's sweep spec (issue 20): its column, on the rows both "
-             "specs list.")] = Path("configs/sweeps/contact-filter.yaml"),
+        help="The contact filter's sweep spec (issue 20): its policy's column, on the rows "
+             "both specs list (default: contact-filter-calibrated, the policy of the "
+             "target; configs/sweeps/contact-filter.yaml is the default filter's).")]
+    = Path("configs/sweeps/contact-filter-calibrated.yaml"),
     no_filter: Annotated[bool, typer.Option(
         "--no-filter", help="Leave the contact-filter column out.")] = False,
+    filter_only: Annotated[bool, typer.Option(
+        "--filter-only", help="Recompute only the contact filter's column (its sweep in "
+                              "OUT-filter) and keep every other column as RESULTS/variants.json "
+                              "holds it: minutes to hours instead of about 2 h more.")] = False,
     config: ConfigOption = None,
     set_: SetOption = None,
     workers: Annotated[int | None, typer.Option(
@@ -596,10 +603,12 @@ def variants(
     from learners.data.collect import DatasetError
     from learners.runtime.stages import Stages
     from learners.studies.sweep import SweepError, SweepSpecError
-    from learners.studies.variants import run_variant_table, variants_spec
+    from learners.studies.variants import refresh_filter_column, run_variant_table, variants_spec
 
     if backend is not None and backend not in ("ray", "local"):
         raise typer.BadParameter(f"--backend must be ray or local, got {backend!r}")
+    if filter_only and no_filter:
+        raise typer.BadParameter("--filter-only and --no-filter exclude each other")
     spec, filter_spec = _shipped_spec(spec), _shipped_spec(filter_spec)
     for path in (spec, *([] if no_filter else [filter_spec])):
         if not path.is_file():
@@ -623,9 +632,14 @@ def variants(
     with _command_errors((DatasetError,), "interrupted; the finished stages are kept: rerun "
                          "the same command to resume", progress):
         try:
-            table = run_variant_table(results, parsed, out, workers, backend, address, stages,
-                                      command, filter_spec=filter_parsed)
-        except SweepError as exc:
+            if filter_only:
+                assert filter_parsed is not None
+                table = refresh_filter_column(results, filter_parsed, out, workers, backend,
+                                              address, stages, command + " --filter-only")
+            else:
+                table = run_variant_table(results, parsed, out, workers, backend, address,
+                                          stages, command, filter_spec=filter_parsed)
+        except (SweepError, FileNotFoundError) as exc:
             progress.close()
             typer.echo(f"Error: {exc}", err=True)
             raise typer.Exit(1) from None

@@ -3,6 +3,7 @@ tests/test_variants.py; a real end-to-end table is too slow for a unit test)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from learners.evaluation.evaluate import wilson_interval
@@ -164,8 +165,33 @@ def test_pih_variants_runs_end_to_end_with_the_filter_column(tmp_path) -> None:
     assert first.exit_code == 0, first.output
     report = (tmp_path / "results" / "VARIANTS.md").read_text(encoding="utf-8")
     header = next(line for line in report.splitlines() if line.startswith("| variant |"))
-    assert header.endswith("| gp-regression (matched) | contact-filter |")
+    assert header.endswith("| gp-regression (matched) | contact-filter-calibrated |")
     row = next(line for line in report.splitlines() if line.startswith("| nominal |"))
     assert row.count("/1 [") == len(column_names()) + 1
     again = CliRunner().invoke(app, args)
     assert again.exit_code == 0 and "0 to run" in again.output, again.output
+    # --filter-only: another filter's column replaces it; the other columns stay as recorded
+    before = json.loads((tmp_path / "results" / "variants.json").read_text(encoding="utf-8"))
+    other = CliRunner().invoke(app, [*args, "--filter-only", "--filter-spec",
+                                     "configs/sweeps/contact-filter.yaml"])
+    assert other.exit_code == 0, other.output
+    after = json.loads((tmp_path / "results" / "variants.json").read_text(encoding="utf-8"))
+    row_before, row_after = before["cells"]["nominal"], after["cells"]["nominal"]
+    assert set(row_after) == set(column_names()) | {"contact-filter"}
+    assert all(row_after[c] == row_before[c] for c in column_names())
+    report = (tmp_path / "results" / "VARIANTS.md").read_text(encoding="utf-8")
+    assert next(line for line in report.splitlines()
+                if line.startswith("| variant |")).endswith("| gp-regression (matched) | "
+                                                             "contact-filter |")
+
+
+def test_pih_variants_filter_only_needs_a_table(tmp_path) -> None:
+    """--filter-only without a variants.json to keep the other columns from: a clear error."""
+    from typer.testing import CliRunner
+
+    from cli import app
+
+    result = CliRunner().invoke(app, ["variants", "--filter-only", "--results",
+                                      str(tmp_path), "--backend", "local"])
+    assert result.exit_code == 1
+    assert "variants.json does not exist" in result.output

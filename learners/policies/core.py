@@ -247,10 +247,14 @@ _RAMPED = {"guard": True, "half_steps": True, "recheck": True, "shrink": True,
 _CHORD = {**_RAMPED, "rocking": True, "whole_search": True, "chord_share": CHORD_SHARE,
           "reach_past_start": True}
 _CALIBRATED = {**_CHORD, "calibrate_grasp": True, "spread": 1.5}
+# The inputs switched off in turn: one wrench (the last probe's posterior, no pose); + pose
+# (the contact height); + history (every probe of the episode); the full policy adds the
+# active choice of the next probe (and with it the guard, which only the active choice has)
+_INPUTS = {"one-wrench": {"use_history": False, "use_pose": False, "active": False},
+           "pose": {"use_history": False, "use_pose": True, "active": False},
+           "history": {"use_history": True, "use_pose": True, "active": False}}
 CONTACT_FILTER_ABLATION = {
-    "contact-filter-one-wrench": {"use_history": False, "use_pose": False, "active": False},
-    "contact-filter-pose": {"use_history": False, "use_pose": True, "active": False},
-    "contact-filter-history": {"use_history": True, "use_pose": True, "active": False},
+    **{f"contact-filter-{inputs}": off for inputs, off in _INPUTS.items()},
     "contact-filter": {},  # + the active choice of the next probe
     # + a divergence guard over a plausible set, half and ring steps, re-check restarts
     # (results/CONTACT_FILTER.md, "development set"): not clearly better, not the default
@@ -279,6 +283,10 @@ CONTACT_FILTER_ABLATION = {
     # + the grasp calibrated across the episodes of a cell that does not re-grasp
     # (`contact_filter.calibration`), and the readings' spreads widened by half
     "contact-filter-calibrated": _CALIBRATED,
+    # its ablation (configs/sweeps/contact-filter-calibrated-ablation.yaml): the same policy
+    # with the inputs switched off in turn, the grasp's calibration across episodes kept
+    **{f"contact-filter-calibrated-{inputs}": {**_CALIBRATED, **off}
+       for inputs, off in _INPUTS.items()},
     # the calibrated policy with the readings' spreads doubled (measured, not better on
     # randomized: results/CONTACT_FILTER.md, "the readings read wider still")
     "contact-filter-wide": {**_CALIBRATED, "spread": 2.0},

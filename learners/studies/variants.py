@@ -46,16 +46,13 @@ def variant_config(name: str, **overrides: Any) -> PegInHoleConfig:
     return build_config(None if name == "nominal" else name, **overrides)
 
 
-FILTER_COLUMN = "contact-filter"  # issue 20: fitted by its own recipe (randomized@cad)
-
-
 def column_names(cells: dict[str, dict[str, Any]] | None = None) -> list[str]:
-    """The table's columns; the contact filter's when some row of `cells` has it (its spec
-    covers the rows of clearance >= 0.2 mm only)."""
+    """The table's columns: the baselines, the GPs by training, then the contact filter's
+    (issue 20: named by its spec's policy, fitted by its own recipe, randomized@cad) when
+    some row of `cells` has it (its spec covers the rows of clearance >= 0.2 mm only)."""
     columns = [*PLAIN_POLICIES, *(f"{p} ({t})" for t in TRAININGS for p in GP_POLICIES)]
-    if cells and any(FILTER_COLUMN in row for row in cells.values()):
-        columns.append(FILTER_COLUMN)
-    return columns
+    extra = dict.fromkeys(c for row in (cells or {}).values() for c in row if c not in columns)
+    return columns + list(extra)
 
 
 def _name(preset: str | None) -> str:
@@ -100,28 +97,15 @@ def run_variant_table(results: Path, spec: SweepSpec | None = None, out: Path | 
     """Run the variants sweep (resuming what `out` holds) and, with `filter_spec`, the
     contact filter's sweep on the rows both list, then write `results/VARIANTS.md`,
     `variants.json` and `fig_variants.png` from their cells."""
-    from learners.reporting import figures
-
     spec = spec or variants_spec()
     done = run_sweep(spec, out, workers=workers, backend=backend, address=address,
                      stage=stage, log=stage, command=command)
     root = done.root
     assert root is not None
     cells, models, datasets = table_cells(spec, root)
-    if filter_spec is not None:  # the contact filter's column, on the rows both specs list
-        rows = [p for p in filter_spec.presets if _name(p) in cells]
-        if rows:
-            chosen = parse_spec({**filter_spec.to_dict(),
-                                 "grid": {**filter_spec.to_dict()["grid"], "preset": rows},
-                                 "results": None}, filter_spec.source)
-            filtered = run_sweep(chosen, None if out is None else out.with_name(
-                out.name + "-filter"), workers=workers, backend=backend, address=address,
-                stage=stage, log=stage, command=command)
-            assert filtered.root is not None
-            for cell in expand(chosen):
-                outcome = cell_outcome(cell, filtered.root)
-                if outcome is not None:
-                    cells[_name(cell.preset)][FILTER_COLUMN] = outcome["summaries"][0]
+    if filter_spec is not None:
+        add_filter_column(cells, filter_spec, filter_folder(out), workers, backend, address,
+                          stage, command)
     variants = list(cells)
     stage("variants: each model's held-out accuracy on each variant's probes")
     seed = spec.seeds[0]
@@ -136,11 +120,72 @@ def run_variant_table(results: Path, spec: SweepSpec | None = None, out: Path | 
              "probes": spec.probes[0], "seed": seed, "cells": cells,
              "discriminating": discriminating_variants(cells),
              "model_accuracy": accuracy, "support": support, "versions": software_versions()}
+    write_variant_table(results, table)
+    return table
+
+
+def write_variant_table(results: Path, table: dict[str, Any]) -> None:
+    """`variants.json`, `VARIANTS.md`, `fig_variants.png` and the results README from `table`."""
+    from learners.reporting import figures
+
     results.mkdir(parents=True, exist_ok=True)
     write_text_atomic(results / "variants.json", json.dumps(table, indent=1, default=float))
     write_text_atomic(results / "VARIANTS.md", variants_report(table))
-    figures.plot_variants(cells, column_names(cells), results / "fig_variants.png")
+    figures.plot_variants(table["cells"], column_names(table["cells"]),
+                          results / "fig_variants.png")
     write_results_readme(results)
+
+
+def filter_folder(out: Path | None) -> Path | None:
+    """The contact filter's sweep folder beside the variants sweep's `out` (None: the filter
+    spec's default, runs/sweeps/<its name>)."""
+    return None if out is None else out.with_name(out.name + "-filter")
+
+
+def add_filter_column(cells: dict[str, dict[str, Any]], filter_spec: SweepSpec,
+                      out: Path | None, workers: int | None = None, backend: str | None = None,
+                      address: str | None = None, stage: Callable[[str], Any] = print,
+                      command: str = "") -> None:
+    """Run the contact filter's sweep on the rows of `cells` its spec lists and put its policy's
+    summary into each (a column named by the policy; any earlier filter column is dropped, so
+    the table holds one)."""
+    base = set(column_names())
+    for row in cells.values():
+        for column in [c for c in row if c not in base]:
+            del row[column]
+    rows = [p for p in filter_spec.presets if _name(p) in cells]
+    if not rows:
+        return
+    chosen = parse_spec({**filter_spec.to_dict(),
+                         "grid": {**filter_spec.to_dict()["grid"], "preset": rows},
+                         "results": None}, filter_spec.source)
+    filtered = run_sweep(chosen, out, workers=workers, backend=backend, address=address,
+                         stage=stage, log=stage, command=command)
+    assert filtered.root is not None
+    for cell in expand(chosen):
+        outcome = cell_outcome(cell, filtered.root)
+        if outcome is not None:
+            summary = outcome["summaries"][0]
+            cells[_name(cell.preset)][summary["policy"]] = summary
+
+
+def refresh_filter_column(results: Path, filter_spec: SweepSpec, out: Path | None = None,
+                          workers: int | None = None, backend: str | None = None,
+                          address: str | None = None, stage: Callable[[str], Any] = print,
+                          command: str = "") -> dict[str, Any]:
+    """Replace the contact filter's column of the table in `results/variants.json` with
+    `filter_spec`'s, keeping every other column as recorded there; rewrite the table's files.
+    Why: the filter's column changes as its policy does, and the other columns take about 2 h
+    on 2 cores to recompute (`run_variant_table` does both)."""
+    path = results / "variants.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} does not exist: run pih variants without "
+                                "--filter-only first")
+    table = json.loads(path.read_text(encoding="utf-8"))
+    add_filter_column(table["cells"], filter_spec, filter_folder(out), workers, backend,
+                      address, stage, command)
+    table["filter_versions"] = software_versions()  # the other columns keep their "versions"
+    write_variant_table(results, table)
     return table
 
 
