@@ -164,3 +164,22 @@ def test_further_seeds_of_a_row_are_reported_pooled_with_the_first() -> None:
     only = "\n".join(per_row_section({"contact-filter-a": first},
                                        {1: {"contact-filter-a": {"randomized": _summary(193)}}}))
     assert "389/400, 97.25% (below the target)" in only
+
+
+def test_a_sweep_table_has_a_row_per_preset_and_a_column_per_policy() -> None:
+    from learners.reporting.results_readme import sweep_tables
+
+    def row(preset, policy, successes):
+        return {"preset": preset, "policy": policy, "successes": successes, "episodes": 20,
+                "wilson_low": 0.5, "wilson_high": 1.0}
+
+    data = {"spec": {"name": "some-ablation", "evaluate": {"episodes": 20}},
+            "rows": [row(None, "a", 3), row(None, "b", 20), row("tilted", "b", 19),
+                     row("configs/extrapolation/hole-tilt-4deg.yaml", "a", 7)]}
+    text = "\n".join(sweep_tables((("What it buys", data), ("Absent", None))))
+    assert "What it buys (`pih sweep configs/sweeps/some-ablation.yaml`, 20 episodes" in text
+    assert "| row | a | b |" in text
+    assert "| nominal | 3/20 [0.50, 1.00] | 20/20 [0.50, 1.00] |" in text
+    assert "| tilted | – | 19/20 [0.50, 1.00] |" in text
+    assert "| hole-tilt-4deg | 7/20 [0.50, 1.00] | – |" in text
+    assert "Absent" not in text

@@ -18,6 +18,7 @@ level for edge contact).
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -59,6 +60,8 @@ def render(results: Path) -> str:
         lines += per_row_section({p: rows for p, rows in per_row.items() if rows},
                                  {seed: {p: rows for p, rows in by_policy.items() if rows}
                                   for seed, by_policy in again.items()})
+    lines += sweep_tables((("What each input of contact-filter-calibrated buys",
+                            _load(results / "contact_filter_calibrated_ablation.json")),))
     sensor = _load(results / "sensor_robustness.json")
     if sensor is not None:
         lines += sensor_section(sensor)
@@ -186,11 +189,7 @@ def contact_filter_section(table: dict[str, Any], ablation: dict[str, Any] | Non
     """The contact filter (issue 20) from its sweeps: success per row against the target,
     its guarded variants on the same episodes (`guarded`: their tables), what each input
     buys, and off its training draws."""
-    def name(preset: str | None) -> str:
-        if preset is None:
-            return "nominal"
-        return Path(preset).stem if preset.endswith(".yaml") else preset  # tight-0.2 stays
-
+    name = _preset_name
     ev = table["spec"]["evaluate"]
     rows = [r for r in table["rows"] if r["policy"] == "contact-filter"]
     below = [name(r["preset"]) for r in rows if r["success_rate"] < TARGET_RATE]
@@ -230,8 +229,22 @@ def contact_filter_section(table: dict[str, Any], ablation: dict[str, Any] | Non
                   "- Rows at the target: " + ", ".join(
                       f"{policy} {sum(r['success_rate'] >= TARGET_RATE for r in by.values())}"
                       for policy, by in columns) + f" of {len(rows)}.", ""]
-    for title, data in (("What each input buys", ablation),
-                        ("Off the training draws", extrapolation)):
+    return lines + sweep_tables((("What each input buys", ablation),
+                                 ("Off the training draws", extrapolation)))
+
+
+def _preset_name(preset: str | None) -> str:
+    """A sweep row's preset as the tables name it: null is nominal, a file its stem."""
+    if preset is None:
+        return "nominal"
+    return Path(preset).stem if preset.endswith(".yaml") else preset  # tight-0.2 stays
+
+
+def sweep_tables(tables: Sequence[tuple[str, dict[str, Any] | None]]) -> list[str]:
+    """One table per (title, sweep aggregate) given: a row per preset, a column per policy,
+    successes with the Wilson 95 % interval; a missing aggregate is left out."""
+    lines: list[str] = []
+    for title, data in tables:
         if data is None:
             continue
         e = data["spec"]["evaluate"]
@@ -243,7 +256,7 @@ def contact_filter_section(table: dict[str, Any], ablation: dict[str, Any] | Non
                   "episodes per cell):", "",
                   "| row | " + " | ".join(policies) + " |", "|---|" + "---|" * len(policies)]
         for preset in presets:
-            lines.append(f"| {name(preset)} | " + " | ".join(
+            lines.append(f"| {_preset_name(preset)} | " + " | ".join(
                 _cell(by[(preset, p)]) if (preset, p) in by else "–" for p in policies) + " |")
         lines.append("")
     return lines
