@@ -411,7 +411,8 @@ def evaluate_command(
              "not re-grasp between episodes, the grasp calibrated across them; "
              "contact-filter-wide the calibrated policy with them doubled, measured, not "
              "better; the calibrated policy's ablation: contact-filter-calibrated-one-wrench, "
-             "contact-filter-calibrated-pose, contact-filter-calibrated-history), "
+             "contact-filter-calibrated-pose, contact-filter-calibrated-history, its inputs "
+             "switched off as in the default's), "
              "oracle (knows where the peg tip is: a ceiling, not a method). Repeatable.")],
     protocol: Annotated[str, typer.Option(
         help="known-location (error U[-R,R]^2 at the nominal hole) or moving-hole (hole in a "
