@@ -477,8 +477,16 @@ def variants_section(table: dict[str, Any]) -> list[str]:
     below = [v for v in wide if _best(cells[v], "randomized")[1]["success_rate"] < 0.975]
     lines += [f"- Target: the best randomized-trained policy reaches 97.5 % on every variant "
               f"with clearance >= 0.2 mm. Below it: {len(below)} of {len(wide)} "
-              f"({', '.join(below) or 'none'}).", ""]
-    return lines
+              f"({', '.join(below) or 'none'})."]
+    for policy in [c for c in dict.fromkeys(c for row in cells.values() for c in row)
+                   if c.startswith("contact-filter")]:  # the contact filter's column
+        rows = {v: row[policy] for v, row in cells.items() if policy in row}
+        short = [f"{v} {s['successes']}/{s['episodes']}" for v, s in rows.items()
+                 if s["success_rate"] < TARGET_RATE]
+        lines.append(f"- {policy} (one policy, one recipe; `VARIANTS.md`'s last column): "
+                     + (f"below the target in {', '.join(short)}" if short else
+                        f"at or above the target in all {len(rows)} rows it covers") + ".")
+    return lines + [""]
 
 
 def edge_contact_variants(table: dict[str, Any]) -> list[str]:
