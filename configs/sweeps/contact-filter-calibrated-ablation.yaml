@@ -1,11 +1,13 @@
-# pih sweep configs/sweeps/contact-filter-calibrated-ablation.yaml --out runs/sweeps/variants-filter:
+# pih sweep configs/sweeps/contact-filter-calibrated-ablation.yaml
+#     --out runs/sweeps/contact-filter-calibrated-table:
 # what each input of contact-filter-calibrated (issue 20's policy) buys, on every row of the
 # target: one wrench (the last probe's posterior alone, no pose); + pose (the contact height);
 # + history (every probe of the episode); + the active choice of the next probe (with its
 # divergence guard: the calibrated policy itself). The grasp's calibration across episodes is
 # kept in all four. Same fits (randomized@cad) and episodes as contact-filter-calibrated.yaml:
-# sharing its --out folder (the one pih variants uses) reuses its fits. 20 episodes per cell
-# (the first 20 of the 200-episode rows), about 1 h on 2 cores.
+# sharing its folder (that spec's default, and pih variants' for its filter column) reuses its
+# fits. 20 episodes per cell (the full policy's are the first 20 of its 200-episode rows):
+# 37 min on one core (the cores shared), 2026-12-24.
 name: contact-filter-calibrated-ablation
 config: null
 set:
