@@ -583,8 +583,9 @@ def variants(
         "--no-filter", help="Leave the contact-filter column out.")] = False,
     filter_only: Annotated[bool, typer.Option(
         "--filter-only", help="Recompute only the contact filter's column (its sweep in "
-                              "OUT-filter) and keep every other column as RESULTS/variants.json "
-                              "holds it: minutes to hours instead of about 2 h more.")] = False,
+                              "OUT-filter, without --out in runs/sweeps/<the filter spec's "
+                              "name>) and keep every other column as RESULTS/variants.json "
+                              "holds it: that column's time alone, not about 2 h more.")] = False,
     config: ConfigOption = None,
     set_: SetOption = None,
     workers: Annotated[int | None, typer.Option(

@@ -262,8 +262,14 @@ def variants_report(table: dict[str, Any]) -> str:
              f"Regenerate with `pih variants` ({table['episodes']} known-location episodes per "
              f"cell, {table['slow_episodes']} for lfd and spiral; models trained on "
              f"{table['probes']} probes, seed {table['seed']}). A cell is successes/episodes "
-             "and the Wilson 95 % interval.", "",
-             "| variant | " + " | ".join(columns) + " |", "|---|" + "---|" * len(columns)]
+             "and the Wilson 95 % interval."]
+    filters = columns[len(column_names()):]
+    if filters:
+        lines += ["", f"The last column, {', '.join(filters)}, is issue 20's contact filter: "
+                      "its own sweep spec and fit (the randomized draws at the row's CAD "
+                      "geometry), on the rows of clearance >= 0.2 mm; `pih variants "
+                      "--filter-only` recomputes it alone."]
+    lines += ["", "| variant | " + " | ".join(columns) + " |", "|---|" + "---|" * len(columns)]
     for variant, row in table["cells"].items():
         entries = []
         for column in columns:
