@@ -164,7 +164,8 @@ def plot_variants(cells: dict, columns: list[str], path: str | Path) -> Path:
     for j, column in enumerate(columns):
         pos = x - 0.4 + (j + 0.5) * width
         err = np.abs(bounds[:, j, :].T - rates[:, j])
-        ax.bar(pos, rates[:, j], width, label=column)
+        # the default cycle has 10 colours: a further column (the contact filter's) in black
+        ax.bar(pos, rates[:, j], width, label=column, color=f"C{j}" if j < 10 else "0.15")
         ax.errorbar(pos, rates[:, j], yerr=err, fmt="none", ecolor="k", elinewidth=0.8,
                     capsize=1.5)
     ax.set_xticks(x, variants, rotation=30, ha="right")
