@@ -13,7 +13,9 @@ What would make these fail, and the measured margins (this machine, MuJoCo 3.x):
   contact-filter-ramped's guard follows its ramp in the number of readings.
 - end to end, a hole tilted a fixed 2° (toward 40°), the same 6 episodes for both: the contact
   filter inserts 6/6 (bound >= 5), the closed form reading one wrench (analytic) 2/6 (bound
-  <= 3). The rates at scale are the sweep's, not this test's: results/CONTACT_FILTER_TABLE.md
+  <= 3), and issue 20's contact-filter-calibrated 6/6 against its own one-wrench reading's 2/6
+  (the same bounds). The rates at scale are the sweep's, not this test's:
+  results/CONTACT_FILTER_TABLE.md
   (the tilted preset, 200 episodes) and results/CONTACT_FILTER_ABLATION.md (one wrench at a
   time). The filter's model is the committed fit of the recipe (pih fit-filter, 1,200
   probes), results/contact_filter/model_nominal.json.
@@ -488,8 +490,10 @@ def test_policy_is_deterministic_under_a_seed() -> None:
         np.testing.assert_array_equal(a, b)
 
 
-def _successes(policy: object, episodes: int) -> int:
-    env = PegInHoleEnv(mode="hover", observe_pose=True, **TILT)
+def _successes(policy: Any, episodes: int, **env_keys: Any) -> int:
+    """Insertions in the fixed-tilt episodes; a policy that learns across episodes hears
+    each episode's end, as `evaluate_policies` tells it."""
+    env = PegInHoleEnv(mode="hover", observe_pose=True, **TILT, **env_keys)
     wins = 0
     for seed in range(episodes):
         obs, info = env.reset(seed=1000 + seed)
@@ -499,6 +503,8 @@ def _successes(policy: object, episodes: int) -> int:
             obs, _, terminated, truncated, info = env.step(policy.act(obs, info))
             done = terminated or truncated
         wins += bool(info["inserted"])
+        if hasattr(policy, "end_episode"):
+            policy.end_episode(bool(info["inserted"]))
     return wins
 
 
@@ -509,6 +515,23 @@ def test_sequence_beats_one_wrench_on_a_fixed_tilt() -> None:
     one_wrench = _successes(AnalyticPolicy(), END_TO_END_EPISODES)
     assert sequence >= END_TO_END_FILTER_MIN, sequence
     assert one_wrench <= END_TO_END_ONE_WRENCH_MAX, one_wrench
+
+
+def test_the_calibrated_policy_beats_its_own_one_wrench_reading_on_a_fixed_tilt() -> None:
+    """Issue 20's policy (`contact-filter-calibrated`, rocking probes, so the env takes the
+    tilt action) against itself reading the last probe alone, the same 6 episodes: measured
+    6/6 against 2/6."""
+    from learners.policies.core import CONTACT_FILTER_ABLATION
+
+    config = build_config(mode="hover", observe_pose=True, tilt_action=True, **TILT)
+    model = ContactFilterModel.load(MODEL)
+
+    def inserted(name: str) -> int:
+        policy = ContactFilterPolicy(model, config, **CONTACT_FILTER_ABLATION[name])
+        return _successes(policy, END_TO_END_EPISODES, tilt_action=True)
+
+    assert inserted("contact-filter-calibrated") >= END_TO_END_FILTER_MIN
+    assert inserted("contact-filter-calibrated-one-wrench") <= END_TO_END_ONE_WRENCH_MAX
 
 
 def test_evaluate_switches_the_pose_on_for_the_filter(tmp_path: Path) -> None:
