@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from learners.evaluation.evaluate import wilson_interval
@@ -183,3 +184,17 @@ def test_a_sweep_table_has_a_row_per_preset_and_a_column_per_policy() -> None:
     assert "| tilted | – | 19/20 [0.50, 1.00] |" in text
     assert "| hole-tilt-4deg | 7/20 [0.50, 1.00] | – |" in text
     assert "Absent" not in text
+
+
+def test_a_policy_off_its_training_draws_is_read_from_its_records(tmp_path) -> None:
+    from learners.reporting.results_readme import extrapolation_section
+
+    assert extrapolation_section(tmp_path, "contact-filter-a") == []
+    case = tmp_path / "contact_filter_a" / "extrapolation" / "hole-tilt-4deg"
+    case.mkdir(parents=True)
+    (case / "eval_known-location_contact-filter-a.json").write_text(
+        json.dumps({"summaries": [_summary(98)]}), encoding="utf-8")
+    text = "\n".join(extrapolation_section(tmp_path, "contact-filter-a"))
+    assert "| hole-tilt-4deg | 98/200 [0.42, 0.56] | 3.50 |" in text
+    assert "grasp-tilt-3deg" not in text  # a case without records is left out
+    assert "`results/contact_filter_a/extrapolation/`" in text

@@ -62,6 +62,7 @@ def render(results: Path) -> str:
                                   for seed, by_policy in again.items()})
     lines += sweep_tables((("What each input of contact-filter-calibrated buys",
                             _load(results / "contact_filter_calibrated_ablation.json")),))
+    lines += extrapolation_section(results, "contact-filter-calibrated")
     sensor = _load(results / "sensor_robustness.json")
     if sensor is not None:
         lines += sensor_section(sensor)
@@ -175,6 +176,28 @@ def per_row_section(per_row: dict[str, dict[str, dict[str, Any]]],
                 side = "at or above" if k >= TARGET_RATE * n else "below"
                 pooled = f"; pooled with seed 0 {k}/{n}, {k / n:.2%} ({side} the target)"
             lines.append(f"- {p} on {_row_label(row)}'s further episodes: {each}{pooled}.")
+    return lines + [""]
+
+
+#: The extrapolation cases (configs/extrapolation/<name>.yaml): tilts off the training draws.
+EXTRAPOLATION_CASES = ("hole-tilt-2deg", "hole-tilt-4deg", "grasp-tilt-3deg")
+
+
+def extrapolation_section(results: Path, policy: str) -> list[str]:
+    """`policy` off its training draws, from its per-case records
+    (results/contact_filter_<suffix>/extrapolation/<case>/); nothing if it has none."""
+    folder = _records_folder(results, policy) / "extrapolation"
+    found = {case: data["summaries"][0] for case in EXTRAPOLATION_CASES
+             if (data := _load(folder / case / f"eval_known-location_{policy}.json"))}
+    if not found:
+        return []
+    lines = [f"{policy} off the training draws (one `pih evaluate --policy {policy} --config "
+             "configs/extrapolation/CASE.yaml --episodes 100 --seed 0 --set approach.mode=hover "
+             "--model results/contact_filter/model_nominal.json` per case, the records in "
+             f"`results/{folder.relative_to(results).as_posix()}/`):",
+             "", "| case | success | probes per insertion |", "|---|---|---|"]
+    for case, s in found.items():
+        lines.append(f"| {case} | {_wilson_cell(s)} | {s['probes_per_success']['mean']:.2f} |")
     return lines + [""]
 
 
