@@ -55,6 +55,11 @@ def column_names(cells: dict[str, dict[str, Any]] | None = None) -> list[str]:
     return columns + list(extra)
 
 
+def filter_columns(cells: dict[str, dict[str, Any]]) -> list[str]:
+    """The contact filter's columns of `cells`: those past the baselines and the GPs."""
+    return column_names(cells)[len(column_names()):]
+
+
 def _name(preset: str | None) -> str:
     """A grid preset as a variant (or training) name: null is the nominal task."""
     return "nominal" if preset is None else preset
@@ -149,10 +154,9 @@ def add_filter_column(cells: dict[str, dict[str, Any]], filter_spec: SweepSpec,
     """Run the contact filter's sweep on the rows of `cells` its spec lists and put its policy's
     summary into each (a column named by the policy; any earlier filter column is dropped, so
     the table holds one)."""
-    base = set(column_names())
-    for row in cells.values():
-        for column in [c for c in row if c not in base]:
-            del row[column]
+    for column in filter_columns(cells):
+        for row in cells.values():
+            row.pop(column, None)
     rows = [p for p in filter_spec.presets if _name(p) in cells]
     if not rows:
         return
@@ -263,7 +267,7 @@ def variants_report(table: dict[str, Any]) -> str:
              f"cell, {table['slow_episodes']} for lfd and spiral; models trained on "
              f"{table['probes']} probes, seed {table['seed']}). A cell is successes/episodes "
              "and the Wilson 95 % interval."]
-    filters = columns[len(column_names()):]
+    filters = filter_columns(table["cells"])
     if filters:
         lines += ["", f"The last column, {', '.join(filters)}, is issue 20's contact filter: "
                       "its own sweep spec and fit (the randomized draws at the row's CAD "
