@@ -501,9 +501,9 @@ def variants_section(table: dict[str, Any]) -> list[str]:
     lines += [f"- Target: the best randomized-trained policy reaches 97.5 % on every variant "
               f"with clearance >= 0.2 mm. Below it: {len(below)} of {len(wide)} "
               f"({', '.join(below) or 'none'})."]
-    from learners.studies.variants import filter_columns  # here: variants imports this module
-
-    for policy in filter_columns(cells):
+    # the contact filter's column (reporting sits below studies, so not variants.filter_columns)
+    for policy in [c for c in dict.fromkeys(c for row in cells.values() for c in row)
+                   if c.startswith("contact-filter")]:
         rows = {v: row[policy] for v, row in cells.items() if policy in row}
         short = [f"{v} {s['successes']}/{s['episodes']}" for v, s in rows.items()
                  if s["success_rate"] < TARGET_RATE]
